@@ -1,0 +1,372 @@
+//! Explicit Lagrangian phase on the staggered fixed grid (Brackbill & Ruppel's
+//! FLIP), energy-consistent, with a compression-only artificial viscosity.
+//!
+//! Velocity lives on nodes, density and pressure in cells. With `P = p + q`
+//! and `V_c` the gas volume of a cell (the projected particle volume when a
+//! volume update runs, else the cell area ΔV), the node force is
+//! `F_n = −w_n (G (P V))_n`, `G` the four-cell gradient, and the cell work is
+//! `ΔE_c = −Δt V_c P_c (D ū)_c` with `D = −Gᵀ/ΔV` the four-node divergence of
+//! the time-centred velocity `ū = (uⁿ + u^L)/2`. Because `D` is the negative
+//! adjoint of `G` (boundary nodes weighted by their volume fraction `w_n`),
+//! the grid's kinetic-energy change equals minus its internal-energy change
+//! to round-off. Weighting by `V_c` makes a partly empty cell (a free surface,
+//! a near-vacuum) push and work only with the gas it holds.
+//!
+//! Viscosity: `q = ρ (c₂ L² (∇·u)² − c₁ c_s L ∇·u)` where `∇·u < 0`, else 0,
+//! `L = min(Δx, Δy)`.
+
+use crate::error::ScenarioError;
+use crate::grid::{Grid, Stagger};
+use crate::plugin::{BuildContext, GridSolver, GridSolverRuntime};
+use crate::register_plugin;
+use crate::state::GridState;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// `{"type": "explicit_lagrangian", "viscosity": {"linear": 0.2, "quadratic": 1.0}}`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExplicitLagrangian {
+    /// Artificial viscosity coefficients.
+    #[serde(default)]
+    pub viscosity: Viscosity,
+}
+
+/// Coefficients of the compression-only artificial viscosity.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Viscosity {
+    /// Linear coefficient `c₁` (multiplies the sound speed).
+    pub linear: f64,
+    /// Quadratic coefficient `c₂` (von Neumann–Richtmyer).
+    pub quadratic: f64,
+}
+
+impl Default for Viscosity {
+    fn default() -> Self {
+        Viscosity {
+            linear: 0.2,
+            quadratic: 1.0,
+        }
+    }
+}
+
+#[typetag::serde(name = "explicit_lagrangian")]
+impl GridSolver for ExplicitLagrangian {
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn GridSolverRuntime>, ScenarioError> {
+        let v = self.viscosity;
+        for (field, c) in [
+            ("grid_solver.viscosity.linear", v.linear),
+            ("grid_solver.viscosity.quadratic", v.quadratic),
+        ] {
+            if !(c.is_finite() && (0.0..=10.0).contains(&c)) {
+                return Err(ScenarioError::invalid(
+                    field,
+                    format!("is {c}: needs a coefficient between 0 and 10"),
+                    "use the defaults (linear 0.2, quadratic 1.0)",
+                ));
+            }
+        }
+        Ok(Box::new(ExplicitRuntime {
+            visc: v,
+            gamma: ctx.gamma,
+            ptot: ctx.grid.field(Stagger::Cell),
+            div: ctx.grid.field(Stagger::Cell),
+        }))
+    }
+}
+
+register_plugin!(
+    GridSolver,
+    "explicit_lagrangian",
+    "explicit, energy-consistent Lagrangian phase on the staggered grid with compression-only viscosity",
+    r#"{"type": "explicit_lagrangian", "viscosity": {"linear": 0.2, "quadratic": 1.0}}"#
+);
+
+#[derive(Debug)]
+struct ExplicitRuntime {
+    visc: Viscosity,
+    gamma: f64,
+    /// `p + q` per cell.
+    ptot: Vec<f64>,
+    /// `∇·uⁿ` per cell.
+    div: Vec<f64>,
+}
+
+/// Four-node divergence at cell `(i, j)` (storage indices; nodes `(i..=i+1, j..=j+1)`).
+#[inline(always)]
+fn divergence(u: &[f64], v: &[f64], nxn: usize, i: usize, j: usize, hx: f64, hy: f64) -> f64 {
+    let n00 = j * nxn + i;
+    let n10 = n00 + 1;
+    let n01 = n00 + nxn;
+    let n11 = n01 + 1;
+    hx * (u[n10] + u[n11] - u[n00] - u[n01]) + hy * (v[n01] + v[n11] - v[n00] - v[n10])
+}
+
+impl ExplicitRuntime {
+    /// Cell divergence of the node field `(u, v)` into `out` (canonical cells; ghosts filled).
+    fn cell_divergence(grid: &Grid, u: &[f64], v: &[f64], out: &mut [f64]) {
+        let nxc = grid.x.len(Stagger::Cell);
+        let nxn = grid.x.len(Stagger::Node);
+        let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
+        let cx = grid.x.canonical(Stagger::Cell);
+        let cy = grid.y.canonical(Stagger::Cell);
+        out.par_chunks_mut(nxc).enumerate().for_each(|(j, row)| {
+            if !cy.contains(&j) {
+                return;
+            }
+            for i in cx.clone() {
+                row[i] = divergence(u, v, nxn, i, j, hx, hy);
+            }
+        });
+        grid.fill(Stagger::Cell, out, None);
+    }
+}
+
+impl GridSolverRuntime for ExplicitRuntime {
+    fn stable_dt(&mut self, grid: &Grid, s: &GridState, gamma: f64, cfl: f64) -> (f64, usize) {
+        Self::cell_divergence(grid, &s.node_u, &s.node_v, &mut self.div);
+        let nxc = grid.x.len(Stagger::Cell);
+        let nxn = grid.x.len(Stagger::Node);
+        let l = grid.x.d.min(grid.y.d);
+        let visc = self.visc;
+        let cx = grid.x.canonical(Stagger::Cell);
+        let cy = grid.y.canonical(Stagger::Cell);
+        let div = &self.div;
+        let (speed, at) = cy
+            .into_par_iter()
+            .map(|j| {
+                let mut best = (0.0f64, j * nxc + cx.start);
+                for i in cx.clone() {
+                    let k = j * nxc + i;
+                    let rho = s.rho[k];
+                    if rho <= 0.0 {
+                        continue;
+                    }
+                    let mut c2 = gamma * s.p[k].max(0.0) / rho;
+                    if let Some(b) = &s.magnetic {
+                        c2 += (b.x[k] * b.x[k] + b.y[k] * b.y[k]) / rho;
+                    }
+                    let cs = c2.sqrt();
+                    let n00 = j * nxn + i;
+                    let mut umax = 0.0f64;
+                    for n in [n00, n00 + 1, n00 + nxn, n00 + nxn + 1] {
+                        umax = umax.max(s.node_u[n].hypot(s.node_v[n]));
+                    }
+                    let d = div[k];
+                    let q = if d < 0.0 {
+                        2.0 * (visc.linear * cs + visc.quadratic * l * d.abs())
+                    } else {
+                        0.0
+                    };
+                    let sig = umax + cs + q;
+                    if sig > best.0 || !sig.is_finite() {
+                        best = (sig, k);
+                        if !sig.is_finite() {
+                            break;
+                        }
+                    }
+                }
+                best
+            })
+            .reduce(
+                || (0.0, 0),
+                |a, b| {
+                    if b.0 > a.0 || !b.0.is_finite() || (b.0 == a.0 && b.1 < a.1) {
+                        b
+                    } else {
+                        a
+                    }
+                },
+            );
+        if speed > 0.0 || !speed.is_finite() {
+            (cfl * l / speed, at)
+        } else {
+            (f64::INFINITY, at)
+        }
+    }
+
+    fn advance(&mut self, grid: &Grid, s: &mut GridState, dt: f64) {
+        let nxc = grid.x.len(Stagger::Cell);
+        let nxn = grid.x.len(Stagger::Node);
+        let l = grid.x.d.min(grid.y.d);
+        let area = grid.cell_area();
+        let visc = self.visc;
+        let gamma = self.gamma;
+        let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
+
+        // Viscous pressure from the divergence of uⁿ (computed by stable_dt).
+        let div = &self.div;
+        self.ptot
+            .par_chunks_mut(nxc)
+            .enumerate()
+            .for_each(|(j, row)| {
+                for (i, pt) in row.iter_mut().enumerate() {
+                    let k = j * nxc + i;
+                    let rho = s.rho[k];
+                    let d = div[k];
+                    let mut q = 0.0;
+                    if d < 0.0 && rho > 0.0 {
+                        let cs = (gamma * s.p[k].max(0.0) / rho).sqrt();
+                        q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
+                    }
+                    // (p + q) times the cell's gas volume: the projected volume
+                    // with a volume update, the cell area without.
+                    let vol = s.cell_volume.as_ref().map_or(area, |v| v[k]);
+                    *pt = (s.p[k] + q) * vol;
+                }
+            });
+        let ptot = &self.ptot;
+
+        // Node momentum: u^L = uⁿ + Δt F/m, F = −w G((p + q) V).
+        let cxn = grid.x.canonical(Stagger::Node);
+        let cyn = grid.y.canonical(Stagger::Node);
+        let (ax, ay) = (&grid.x, &grid.y);
+        let (mass, u, v) = (&s.node_mass, &s.node_u, &s.node_v);
+        s.node_ul
+            .par_chunks_mut(nxn)
+            .zip(s.node_vl.par_chunks_mut(nxn))
+            .enumerate()
+            .for_each(|(j, (ul, vl))| {
+                if !cyn.contains(&j) {
+                    return;
+                }
+                for i in cxn.clone() {
+                    let k = j * nxn + i;
+                    let m = mass[k];
+                    if m <= 0.0 {
+                        ul[i] = 0.0;
+                        vl[i] = 0.0;
+                        continue;
+                    }
+                    // Cells around node (i, j): (i-1, j-1), (i, j-1), (i-1, j), (i, j).
+                    let c11 = j * nxc + i;
+                    let c01 = c11 - 1;
+                    let c10 = c11 - nxc;
+                    let c00 = c10 - 1;
+                    let gx = hx * (ptot[c11] + ptot[c10] - ptot[c01] - ptot[c00]);
+                    let gy = hy * (ptot[c11] + ptot[c01] - ptot[c10] - ptot[c00]);
+                    let w = ax.node_weight(i) * ay.node_weight(j);
+                    let mut a_x = -w * gx / m;
+                    let mut a_y = -w * gy / m;
+                    if ax.is_wall_node(i) {
+                        a_x = 0.0;
+                    }
+                    if ay.is_wall_node(j) {
+                        a_y = 0.0;
+                    }
+                    ul[i] = u[k] + dt * a_x;
+                    vl[i] = v[k] + dt * a_y;
+                }
+            });
+        grid.fill(Stagger::Node, &mut s.node_ul, Some(0));
+        grid.fill(Stagger::Node, &mut s.node_vl, Some(1));
+        for (((du, dv), (ul, vl)), (u, v)) in s
+            .node_du
+            .iter_mut()
+            .zip(s.node_dv.iter_mut())
+            .zip(s.node_ul.iter().zip(&s.node_vl))
+            .zip(s.node_u.iter().zip(&s.node_v))
+        {
+            *du = ul - u;
+            *dv = vl - v;
+        }
+
+        // Cell work with the time-centred velocity: ΔE = −Δt ΔV (p + q) D(ū),
+        // split into its pressure and viscous parts.
+        let cxc = grid.x.canonical(Stagger::Cell);
+        let cyc = grid.y.canonical(Stagger::Cell);
+        let (u, v, ul, vl) = (&s.node_u, &s.node_v, &s.node_ul, &s.node_vl);
+        let p = &s.p;
+        let cell_volume = s.cell_volume.as_deref();
+        s.cell_work_p
+            .par_chunks_mut(nxc)
+            .zip(s.cell_work_q.par_chunks_mut(nxc))
+            .zip(s.cell_div.par_chunks_mut(nxc))
+            .enumerate()
+            .for_each(|(j, ((wp, wq), dv))| {
+                if !cyc.contains(&j) {
+                    return;
+                }
+                for i in cxc.clone() {
+                    let k = j * nxc + i;
+                    let d = 0.5
+                        * (divergence(u, v, nxn, i, j, hx, hy)
+                            + divergence(ul, vl, nxn, i, j, hx, hy));
+                    dv[i] = d;
+                    let vol = cell_volume.map_or(area, |v| v[k]);
+                    wp[i] = -dt * vol * p[k] * d;
+                    wq[i] = -dt * (ptot[k] - vol * p[k]) * d;
+                }
+            });
+        grid.fill(Stagger::Cell, &mut s.cell_work_p, None);
+        grid.fill(Stagger::Cell, &mut s.cell_work_q, None);
+        grid.fill(Stagger::Cell, &mut s.cell_div, None);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{Axis, Boundary};
+
+    /// Σ_n w_n ΔV u_n·(G p)_n = −ΔV Σ_c p_c (D u)_c for arbitrary fields: the
+    /// discrete adjointness that makes the update energy-consistent, on
+    /// periodic and on walled grids.
+    #[test]
+    fn gradient_is_minus_adjoint_of_divergence() {
+        for b in [Boundary::Periodic, Boundary::Wall] {
+            let grid = Grid::new(
+                Axis::new(7, 0.0, 1.0, b, b),
+                Axis::new(5, 0.0, 0.6, Boundary::Periodic, Boundary::Periodic),
+            );
+            let mut p = grid.field(Stagger::Cell);
+            let mut u = grid.field(Stagger::Node);
+            let mut v = grid.field(Stagger::Node);
+            for (k, x) in p.iter_mut().enumerate() {
+                *x = ((k * 37 % 11) as f64).sin() + 2.0;
+            }
+            for (k, x) in u.iter_mut().enumerate() {
+                *x = ((k * 13 % 17) as f64).cos();
+            }
+            for (k, x) in v.iter_mut().enumerate() {
+                *x = ((k * 7 % 19) as f64).sin();
+            }
+            // Impose the wall condition (zero normal velocity) and fill ghosts.
+            let nxn = grid.x.len(Stagger::Node);
+            for (k, x) in u.iter_mut().enumerate() {
+                if grid.x.is_wall_node(k % nxn) {
+                    *x = 0.0;
+                }
+            }
+            grid.fill(Stagger::Cell, &mut p, None);
+            grid.fill(Stagger::Node, &mut u, Some(0));
+            grid.fill(Stagger::Node, &mut v, Some(1));
+            let nxc = grid.x.len(Stagger::Cell);
+            let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
+            let mut lhs = 0.0;
+            for j in grid.y.canonical(Stagger::Node) {
+                for i in grid.x.canonical(Stagger::Node) {
+                    let c11 = j * nxc + i;
+                    let (c01, c10) = (c11 - 1, c11 - nxc);
+                    let c00 = c10 - 1;
+                    let gx = hx * (p[c11] + p[c10] - p[c01] - p[c00]);
+                    let gy = hy * (p[c11] + p[c01] - p[c10] - p[c00]);
+                    let w = grid.x.node_weight(i) * grid.y.node_weight(j);
+                    let k = j * nxn + i;
+                    lhs += w * (u[k] * gx + v[k] * gy);
+                }
+            }
+            let mut rhs = 0.0;
+            for j in grid.y.canonical(Stagger::Cell) {
+                for i in grid.x.canonical(Stagger::Cell) {
+                    rhs -= p[j * nxc + i] * divergence(&u, &v, nxn, i, j, hx, hy);
+                }
+            }
+            assert!(
+                (lhs - rhs).abs() < 1e-12 * lhs.abs().max(1.0),
+                "{b:?}: {lhs} vs {rhs}"
+            );
+        }
+    }
+}

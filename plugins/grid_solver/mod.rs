@@ -1,0 +1,5 @@
+//! Grid solvers: the Lagrangian phase on the fixed grid.
+
+pub mod explicit_lagrangian;
+
+pub use explicit_lagrangian::{ExplicitLagrangian, Viscosity};

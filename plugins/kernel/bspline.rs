@@ -1,0 +1,332 @@
+//! Cardinal B-splines of order 1 (linear, cloud-in-cell: the seed paper's
+//! choice), 2 (quadratic) and 3 (cubic) as tensor-product kernels.
+
+use crate::error::ScenarioError;
+use crate::plugin::Kernel;
+use crate::register_plugin;
+use crate::transfer::{Spline1D, SplineTransfers, Transfers};
+use serde::{Deserialize, Serialize};
+
+/// `{"type": "bspline", "order": 2}`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BSpline {
+    /// Polynomial degree: 1, 2 or 3 (support of order + 1 cells).
+    pub order: u32,
+}
+
+#[typetag::serde(name = "bspline")]
+impl Kernel for BSpline {
+    fn build(&self) -> Result<Box<dyn Transfers>, ScenarioError> {
+        Ok(match self.order {
+            1 => Box::new(SplineTransfers::<Linear>::default()),
+            2 => Box::new(SplineTransfers::<Quadratic>::default()),
+            3 => Box::new(SplineTransfers::<Cubic>::default()),
+            o => {
+                return Err(ScenarioError::invalid(
+                    "kernel.order",
+                    format!("is {o}: B-splines of order 1, 2 and 3 are implemented"),
+                    "use 1 (linear), 2 (quadratic) or 3 (cubic)",
+                ))
+            }
+        })
+    }
+}
+
+register_plugin!(
+    Kernel,
+    "bspline",
+    "tensor-product B-spline of order 1 (linear), 2 (quadratic) or 3 (cubic)",
+    r#"{"type": "bspline", "order": 2}"#
+);
+
+/// Linear B-spline (support 2).
+#[derive(Debug)]
+pub struct Linear;
+/// Quadratic B-spline (support 3).
+#[derive(Debug)]
+pub struct Quadratic;
+/// Cubic B-spline (support 4).
+#[derive(Debug)]
+pub struct Cubic;
+
+impl Spline1D for Linear {
+    const SUPPORT: usize = 2;
+    #[inline(always)]
+    fn base(xi: f64) -> isize {
+        xi.floor() as isize
+    }
+    #[inline(always)]
+    fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
+        let f = xi.floor();
+        let t = xi - f;
+        (f as isize, [1.0 - t, t, 0.0, 0.0], [-1.0, 1.0, 0.0, 0.0])
+    }
+}
+
+impl Spline1D for Quadratic {
+    const SUPPORT: usize = 3;
+    #[inline(always)]
+    fn base(xi: f64) -> isize {
+        (xi + 0.5).floor() as isize - 1
+    }
+    #[inline(always)]
+    fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
+        let c = (xi + 0.5).floor();
+        let d = xi - c; // in [-1/2, 1/2)
+        let a = 0.5 - d;
+        let b = 0.5 + d;
+        (
+            c as isize - 1,
+            [0.5 * a * a, 0.75 - d * d, 0.5 * b * b, 0.0],
+            [-a, -2.0 * d, b, 0.0],
+        )
+    }
+}
+
+impl Spline1D for Cubic {
+    const SUPPORT: usize = 4;
+    #[inline(always)]
+    fn base(xi: f64) -> isize {
+        xi.floor() as isize - 1
+    }
+    #[inline(always)]
+    fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
+        let f = xi.floor();
+        let t = xi - f; // in [0, 1)
+        let s = 1.0 - t;
+        let t2 = t * t;
+        let t3 = t2 * t;
+        const SIXTH: f64 = 1.0 / 6.0;
+        (
+            f as isize - 1,
+            [
+                s * s * s * SIXTH,
+                (3.0 * t3 - 6.0 * t2 + 4.0) * SIXTH,
+                (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) * SIXTH,
+                t3 * SIXTH,
+            ],
+            [
+                -0.5 * s * s,
+                1.5 * t2 - 2.0 * t,
+                -1.5 * t2 + t + 0.5,
+                0.5 * t2,
+            ],
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{Axis, Boundary, Grid, Stagger};
+    use crate::transfer::{DepositWorkspace, Source};
+
+    fn samples() -> Vec<f64> {
+        (0..1000).map(|k| 3.0 + k as f64 * 0.001_37).collect()
+    }
+
+    fn check_partition<S: Spline1D>() {
+        for xi in samples() {
+            let (base, w, dw) = S::eval(xi);
+            assert_eq!(base, S::base(xi));
+            let sum: f64 = w.iter().sum();
+            let dsum: f64 = dw.iter().sum();
+            // Partition of unity and zero gradient sum hold to round-off.
+            assert!((sum - 1.0).abs() < 1e-14, "{xi}: sum {sum}");
+            assert!(dsum.abs() < 1e-14, "{xi}: grad sum {dsum}");
+            // First moment: Σ w_i x_i = xi (linear reproduction); Σ dw_i x_i = 1.
+            let m1: f64 = (0..S::SUPPORT)
+                .map(|a| w[a] * (base + a as isize) as f64)
+                .sum();
+            let d1: f64 = (0..S::SUPPORT)
+                .map(|a| dw[a] * (base + a as isize) as f64)
+                .sum();
+            assert!((m1 - xi).abs() < 1e-12, "{xi}: first moment {m1}");
+            assert!((d1 - 1.0).abs() < 1e-12, "{xi}: gradient moment {d1}");
+            assert!(w.iter().all(|&v| v >= 0.0));
+            // Each weight is the spline evaluated at its own distance.
+            for a in 0..S::SUPPORT {
+                let r = xi - (base + a as isize) as f64;
+                let limit = S::SUPPORT as f64 / 2.0;
+                assert!(r.abs() <= limit + 1e-12, "{xi}: point {a} at distance {r}");
+            }
+        }
+    }
+
+    #[test]
+    fn partition_of_unity_and_gradient_sums() {
+        check_partition::<Linear>();
+        check_partition::<Quadratic>();
+        check_partition::<Cubic>();
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        fn fd<S: Spline1D>() {
+            let h = 1e-6;
+            for xi in samples() {
+                let (b, _, dw) = S::eval(xi);
+                let (bp, wp, _) = S::eval(xi + h);
+                let (bm, wm, _) = S::eval(xi - h);
+                if bp != b || bm != b {
+                    continue;
+                }
+                for a in 0..S::SUPPORT {
+                    let num = (wp[a] - wm[a]) / (2.0 * h);
+                    assert!(
+                        (num - dw[a]).abs() < 1e-6,
+                        "{xi} point {a}: {num} vs {}",
+                        dw[a]
+                    );
+                }
+            }
+        }
+        fd::<Linear>();
+        fd::<Quadratic>();
+        fd::<Cubic>();
+    }
+
+    /// P2G then G2P of a field that is constant or linear in x and y is exact,
+    /// for every order, on both lattices (periodic grid, particles anywhere).
+    #[test]
+    fn linear_fields_transfer_exactly() {
+        let grid = Grid::new(
+            Axis::new(8, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+            Axis::new(6, -0.5, 0.25, Boundary::Periodic, Boundary::Periodic),
+        );
+        let n = 500;
+        let xs: Vec<f64> = (0..n)
+            .map(|k| ((k as f64 * 0.618_034) % 1.0) * 0.999)
+            .collect();
+        let ys: Vec<f64> = (0..n)
+            .map(|k| -0.5 + ((k as f64 * 0.414_214) % 1.0) * 0.749)
+            .collect();
+        for order in 1..=3 {
+            let t = BSpline { order }.build().unwrap();
+            for st in [Stagger::Cell, Stagger::Node] {
+                // Linear field on the grid (away from the periodic seam, which a
+                // linear function cannot respect, so use a constant there and
+                // test linearity via gradients below).
+                let (nxs, nys) = grid.dims(st);
+                let mut f = vec![0.0; nxs * nys];
+                for j in 0..nys {
+                    for i in 0..nxs {
+                        let x = grid.x.position(i, st);
+                        let y = grid.y.position(j, st);
+                        f[j * nxs + i] = 2.0 + 3.0 * x - 5.0 * y;
+                    }
+                }
+                let mut val = vec![0.0; n];
+                let mut gx = vec![0.0; n];
+                let mut gy = vec![0.0; n];
+                t.gather(&grid, st, (&xs, &ys), &[&f], &mut [&mut val]);
+                t.gather_gradient(&grid, st, (&xs, &ys), &[&f], &mut [&mut gx], &mut [&mut gy]);
+                for k in 0..n {
+                    let exact = 2.0 + 3.0 * xs[k] - 5.0 * ys[k];
+                    assert!(
+                        (val[k] - exact).abs() < 1e-12,
+                        "order {order} {st:?}: {} vs {exact}",
+                        val[k]
+                    );
+                    assert!((gx[k] - 3.0).abs() < 1e-10 && (gy[k] + 5.0).abs() < 1e-10);
+                }
+                // Deposit of a constant-density set of masses then gather gives
+                // back a constant ratio: P2G → G2P of a constant is exact.
+                let ones = vec![1.0; n];
+                let vals = vec![7.5; n];
+                let mut mass = grid.field(st);
+                let mut mom = grid.field(st);
+                let mut ws = DepositWorkspace::default();
+                t.deposit(
+                    &grid,
+                    st,
+                    (&xs, &ys),
+                    &[Source::plain(&ones), Source::scaled(&vals, &ones)],
+                    &mut [&mut mass, &mut mom],
+                    &mut ws,
+                );
+                let total: f64 = mass.iter().sum();
+                assert!(
+                    (total - n as f64).abs() < 1e-9,
+                    "deposit conserves the total"
+                );
+                grid.fold(st, &mut mass, None);
+                grid.fold(st, &mut mom, None);
+                let mut ratio: Vec<f64> = mass
+                    .iter()
+                    .zip(&mom)
+                    .map(|(m, p)| if *m > 0.0 { p / m } else { 0.0 })
+                    .collect();
+                grid.fill(st, &mut ratio, None);
+                let mut back = vec![0.0; n];
+                t.gather(&grid, st, (&xs, &ys), &[&ratio], &mut [&mut back]);
+                for b in back {
+                    assert!((b - 7.5).abs() < 1e-12);
+                }
+            }
+        }
+    }
+
+    /// A linear velocity field carried by particles survives P2G (mass-weighted)
+    /// then G2P exactly where every grid point in the stencils has full support
+    /// (interior of a wide cloud): the reproduction property FLIP relies on.
+    #[test]
+    fn mass_weighted_p2g_g2p_reproduces_linear_velocity() {
+        let grid = Grid::new(
+            Axis::new(16, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+            Axis::new(16, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+        );
+        for order in 1..=3u32 {
+            let t = BSpline { order }.build().unwrap();
+            // A regular lattice, 3×3 per cell: uniform mass per node in the interior.
+            let (mut xs, mut ys) = (Vec::new(), Vec::new());
+            for j in 0..48 {
+                for i in 0..48 {
+                    xs.push((i as f64 + 0.5) / 48.0);
+                    ys.push((j as f64 + 0.5) / 48.0);
+                }
+            }
+            let n = xs.len();
+            let m = vec![1.0; n];
+            // Velocity linear in x, evaluated inside [0.3, 0.7]² only after the
+            // round trip; the periodic seam does not reach that region.
+            let u: Vec<f64> = xs
+                .iter()
+                .zip(&ys)
+                .map(|(x, y)| 1.0 + 2.0 * x + 0.5 * y)
+                .collect();
+            let mut mass = grid.field(Stagger::Node);
+            let mut mom = grid.field(Stagger::Node);
+            let mut ws = DepositWorkspace::default();
+            t.deposit(
+                &grid,
+                Stagger::Node,
+                (&xs, &ys),
+                &[Source::plain(&m), Source::scaled(&u, &m)],
+                &mut [&mut mass, &mut mom],
+                &mut ws,
+            );
+            grid.fold(Stagger::Node, &mut mass, None);
+            grid.fold(Stagger::Node, &mut mom, None);
+            let mut vel: Vec<f64> = mass
+                .iter()
+                .zip(&mom)
+                .map(|(m, p)| if *m > 0.0 { p / m } else { 0.0 })
+                .collect();
+            grid.fill(Stagger::Node, &mut vel, None);
+            let mut back = vec![0.0; n];
+            t.gather(&grid, Stagger::Node, (&xs, &ys), &[&vel], &mut [&mut back]);
+            for k in 0..n {
+                if (0.3..0.7).contains(&xs[k]) && (0.3..0.7).contains(&ys[k]) {
+                    assert!(
+                        (back[k] - u[k]).abs() < 1e-12,
+                        "order {order}: {} vs {}",
+                        back[k],
+                        u[k]
+                    );
+                }
+            }
+        }
+    }
+}

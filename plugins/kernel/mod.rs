@@ -1,0 +1,5 @@
+//! Interpolation kernels.
+
+pub mod bspline;
+
+pub use bspline::{BSpline, Cubic, Linear, Quadratic};

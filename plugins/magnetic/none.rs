@@ -1,0 +1,31 @@
+//! No magnetic field: a hydrodynamic scene. Builds no runtime, so nothing
+//! magnetic is allocated or computed (the same as leaving `magnetic` out).
+
+use crate::error::ScenarioError;
+use crate::particles::Particles;
+use crate::plugin::{BuildContext, MagneticRuntime, MagneticStrategy};
+use crate::register_plugin;
+use serde::{Deserialize, Serialize};
+
+/// `{"type": "none"}`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoField {}
+
+#[typetag::serde(name = "none")]
+impl MagneticStrategy for NoField {
+    fn build(
+        &self,
+        _ctx: &BuildContext,
+        _particles: &mut Particles,
+    ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError> {
+        Ok(None)
+    }
+}
+
+register_plugin!(
+    Magnetic,
+    "none",
+    "no magnetic field: hydrodynamics, nothing magnetic stored or computed",
+    r#"{"type": "none"}"#
+);

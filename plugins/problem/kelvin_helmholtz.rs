@@ -1,0 +1,261 @@
+//! Kelvin–Helmholtz instability of a dense band moving through a lighter gas
+//! in a periodic box (two slip surfaces), seeded with one mode. Error: the
+//! measured linear growth rate against the compressible vortex-sheet
+//! dispersion relation (Landau 1944, Miles 1958), solved for the problem's
+//! own parameters.
+//!
+//! Measurement: after every step the mass-weighted Fourier amplitude of `v_y`
+//! at the seeded wavenumber is taken over the particles of each half of the
+//! box (one interface each); their rms, `A(t)`, is fitted as `ln A = a + σ t`
+//! by least squares over `fit_window`.
+
+use crate::error::ScenarioError;
+use crate::exact::vortex_sheet::VortexSheet;
+use crate::plugin::{BuildContext, FluidState, Observation, Problem, ProblemRuntime};
+use crate::register_plugin;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+
+/// The Kelvin–Helmholtz set-up (defaults: ρ 1 / 2, ΔU = 1, p = 2.5, mode 2 in a unit box).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KelvinHelmholtz {
+    /// Density outside the band.
+    #[serde(default = "d_rho_out")]
+    pub rho_outer: f64,
+    /// Density inside the band.
+    #[serde(default = "d_rho_in")]
+    pub rho_inner: f64,
+    /// x velocity outside the band.
+    #[serde(default = "d_u_out")]
+    pub u_outer: f64,
+    /// x velocity inside the band.
+    #[serde(default = "d_u_in")]
+    pub u_inner: f64,
+    /// Uniform pressure.
+    #[serde(default = "d_p")]
+    pub pressure: f64,
+    /// Band `[y_lo, y_hi]` as fractions of the box height.
+    #[serde(default = "d_band")]
+    pub band: [f64; 2],
+    /// Seed amplitude of `v_y = A sin(k x)`.
+    #[serde(default = "d_amp")]
+    pub amplitude: f64,
+    /// Seeded mode number: `k = 2π mode / L_x`.
+    #[serde(default = "d_mode")]
+    pub mode: u32,
+    /// Gaussian half-width of the seed around each interface (box-height fraction).
+    #[serde(default = "d_width")]
+    pub seed_width: f64,
+    /// Time window `[t0, t1]` of the growth-rate fit.
+    #[serde(default = "d_window")]
+    pub fit_window: [f64; 2],
+}
+
+fn d_rho_out() -> f64 {
+    1.0
+}
+fn d_rho_in() -> f64 {
+    2.0
+}
+fn d_u_out() -> f64 {
+    -0.5
+}
+fn d_u_in() -> f64 {
+    0.5
+}
+fn d_p() -> f64 {
+    2.5
+}
+fn d_band() -> [f64; 2] {
+    [0.25, 0.75]
+}
+fn d_amp() -> f64 {
+    0.01
+}
+fn d_mode() -> u32 {
+    2
+}
+fn d_width() -> f64 {
+    0.05
+}
+fn d_window() -> [f64; 2] {
+    [0.4, 0.8]
+}
+
+#[typetag::serde(name = "kelvin_helmholtz")]
+impl Problem for KelvinHelmholtz {
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn ProblemRuntime>, ScenarioError> {
+        if !(ctx.grid.x.periodic() && ctx.grid.y.periodic()) {
+            return Err(ScenarioError::invalid(
+                "boundaries",
+                "are not periodic on every side",
+                "the band set-up needs a periodic box",
+            ));
+        }
+        for (f, v) in [
+            ("problem.rho_outer", self.rho_outer),
+            ("problem.rho_inner", self.rho_inner),
+            ("problem.pressure", self.pressure),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ScenarioError::invalid(
+                    f,
+                    format!("is {v}: must be positive"),
+                    "use a positive value",
+                ));
+            }
+        }
+        let [b0, b1] = self.band;
+        if !(0.0 < b0 && b0 < b1 && b1 < 1.0) {
+            return Err(ScenarioError::invalid(
+                "problem.band",
+                format!("is [{b0}, {b1}]"),
+                "give 0 < y_lo < y_hi < 1 (fractions of the height)",
+            ));
+        }
+        if self.mode == 0 {
+            return Err(ScenarioError::invalid(
+                "problem.mode",
+                "is 0",
+                "seed mode 1 or higher",
+            ));
+        }
+        if !(self.seed_width > 0.0 && self.amplitude.is_finite()) {
+            return Err(ScenarioError::invalid(
+                "problem.seed_width",
+                format!("is {}", self.seed_width),
+                "use a positive width such as 0.05",
+            ));
+        }
+        let [t0, t1] = self.fit_window;
+        if !(0.0 <= t0 && t0 < t1 && t1 <= ctx.t_end) {
+            return Err(ScenarioError::invalid(
+                "problem.fit_window",
+                format!("is [{t0}, {t1}] with t_end = {}", ctx.t_end),
+                "give 0 ≤ t0 < t1 ≤ time.t_end",
+            ));
+        }
+        let k = 2.0 * PI * self.mode as f64 / ctx.grid.x.length();
+        let sheet = VortexSheet {
+            k,
+            rho1: self.rho_outer,
+            u1: self.u_outer,
+            c1: (ctx.gamma * self.pressure / self.rho_outer).sqrt(),
+            rho2: self.rho_inner,
+            u2: self.u_inner,
+            c2: (ctx.gamma * self.pressure / self.rho_inner).sqrt(),
+        };
+        let theory = sheet.growth_rate().map_err(|e| {
+            ScenarioError::invalid(
+                "problem",
+                format!("has no unstable vortex-sheet mode: {e}"),
+                "lower the shear or raise the sound speed",
+            )
+        })?;
+        let (y0, h) = (ctx.grid.y.lo, ctx.grid.y.length());
+        Ok(Box::new(KhRuntime {
+            cfg: self.clone(),
+            k,
+            x0: ctx.grid.x.lo,
+            y0,
+            h,
+            theory,
+            series: Vec::new(),
+        }))
+    }
+}
+
+register_plugin!(
+    Problem,
+    "kelvin_helmholtz",
+    "shear band with a seeded mode; errors: linear growth rate vs the compressible vortex sheet (Landau-Miles)",
+    r#"{"type": "kelvin_helmholtz", "amplitude": 0.01, "mode": 2, "fit_window": [0.4, 0.8]}"#
+);
+
+#[derive(Debug)]
+struct KhRuntime {
+    cfg: KelvinHelmholtz,
+    k: f64,
+    x0: f64,
+    y0: f64,
+    h: f64,
+    theory: f64,
+    /// (t, A(t)).
+    series: Vec<(f64, f64)>,
+}
+
+impl KhRuntime {
+    fn amplitude(&self, obs: &Observation) -> f64 {
+        let p = obs.particles;
+        let mut acc = [[0.0f64; 3]; 2]; // per half: Σ m v cos, Σ m v sin, Σ m
+        for k in 0..p.len() {
+            let half = usize::from((p.y[k] - self.y0) / self.h >= 0.5);
+            let (s, c) = (self.k * (p.x[k] - self.x0)).sin_cos();
+            let a = &mut acc[half];
+            a[0] += p.m[k] * p.v[k] * c;
+            a[1] += p.m[k] * p.v[k] * s;
+            a[2] += p.m[k];
+        }
+        let amp = |a: [f64; 3]| 2.0 * a[0].hypot(a[1]) / a[2].max(f64::MIN_POSITIVE);
+        ((amp(acc[0]).powi(2) + amp(acc[1]).powi(2)) / 2.0).sqrt()
+    }
+
+    /// Least-squares slope of ln A over the fit window.
+    fn growth_rate(&self) -> f64 {
+        let [t0, t1] = self.cfg.fit_window;
+        let pts: Vec<(f64, f64)> = self
+            .series
+            .iter()
+            .filter(|(t, a)| *t >= t0 && *t <= t1 && *a > 0.0)
+            .map(|&(t, a)| (t, a.ln()))
+            .collect();
+        if pts.len() < 3 {
+            return f64::NAN;
+        }
+        let n = pts.len() as f64;
+        let (mt, ml) = pts
+            .iter()
+            .fold((0.0, 0.0), |(a, b), (t, l)| (a + t / n, b + l / n));
+        let (mut stl, mut stt) = (0.0, 0.0);
+        for (t, l) in &pts {
+            stl += (t - mt) * (l - ml);
+            stt += (t - mt) * (t - mt);
+        }
+        stl / stt
+    }
+}
+
+impl ProblemRuntime for KhRuntime {
+    fn initial_state(&self, x: f64, y: f64) -> FluidState {
+        let c = &self.cfg;
+        let eta = (y - self.y0) / self.h;
+        let inside = eta > c.band[0] && eta < c.band[1];
+        let w = c.seed_width;
+        let g = |b: f64| (-(eta - b).powi(2) / (2.0 * w * w)).exp();
+        FluidState {
+            rho: if inside { c.rho_inner } else { c.rho_outer },
+            u: if inside { c.u_inner } else { c.u_outer },
+            v: c.amplitude * (self.k * (x - self.x0)).sin() * (g(c.band[0]) + g(c.band[1])),
+            p: c.pressure,
+        }
+    }
+
+    fn observe(&mut self, obs: &Observation) {
+        let a = self.amplitude(obs);
+        self.series.push((obs.time, a));
+    }
+
+    fn errors(&self, _obs: &Observation) -> BTreeMap<String, f64> {
+        let rate = self.growth_rate();
+        BTreeMap::from([
+            ("growth_rate".to_string(), rate),
+            ("growth_rate_theory".to_string(), self.theory),
+            (
+                "growth_rate_rel_error".to_string(),
+                (rate - self.theory).abs() / self.theory,
+            ),
+        ])
+    }
+}

@@ -1,0 +1,260 @@
+//! MPM-style volume evolution (the seed paper's equation 2):
+//! `∇u_p = Σ_g u_g ⊗ ∇W_pg`, `J_p ← (I + Δt ∇u_p) J_p`,
+//! `V_p = V_p⁰ |det J_p|`; the grid density is normalised by the projected
+//! volume, `ρ_g = Σ m_p W / Σ V_p W`.
+//!
+//! The grid velocity in `∇u_p` is an option. The paper uses the end-of-step
+//! velocity `u^{n+1}`; we default to the time-centred `(uⁿ + u^{n+1})/2`, the
+//! velocity whose divergence the grid solver's `p dV` work uses. With
+//! `u^{n+1}` the volume change and the work disagree at every step, and the
+//! Sod tube at 512 and 1024 cells grows a post-shock oscillation that drives
+//! a particle's internal energy negative within ~450–560 steps; with the
+//! time-centred velocity it runs stably (see docs/findings.md).
+
+use crate::error::{ScenarioError, SimulationError};
+use crate::grid::Stagger;
+use crate::particles::{Column, Particles};
+use crate::plugin::{VolumeContext, VolumeRuntime, VolumeUpdate};
+use crate::register_plugin;
+use nalgebra::Matrix2;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// `{"type": "deformation_gradient", "velocity": "time_centred"}`: stores `V⁰`,
+/// `V` and the 2×2 `J` per particle.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeformationGradient {
+    /// Which grid velocity the gradient is taken of.
+    #[serde(default)]
+    pub velocity: GradientVelocity,
+}
+
+/// The grid velocity of the volume update's gradient.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GradientVelocity {
+    /// `(uⁿ + u^{n+1})/2`, consistent with the grid solver's work (default).
+    #[default]
+    TimeCentred,
+    /// `u^{n+1}`, as written in the seed paper's equation 2.
+    EndOfStep,
+}
+
+#[typetag::serde(name = "deformation_gradient")]
+impl VolumeUpdate for DeformationGradient {
+    fn build(
+        &self,
+        particles: &mut Particles,
+        initial_volume: &[f64],
+    ) -> Result<Option<Box<dyn VolumeRuntime>>, ScenarioError> {
+        let v0 = particles.add_column("volume0", 0.0);
+        let vol = particles.add_column("volume", 0.0);
+        particles.column_mut(v0).copy_from_slice(initial_volume);
+        particles.column_mut(vol).copy_from_slice(initial_volume);
+        let j = [
+            particles.add_column("J_xx", 1.0),
+            particles.add_column("J_xy", 0.0),
+            particles.add_column("J_yx", 0.0),
+            particles.add_column("J_yy", 1.0),
+        ];
+        Ok(Some(Box::new(DeformationRuntime {
+            velocity: self.velocity,
+            centred: [Vec::new(), Vec::new()],
+            v0,
+            vol,
+            j,
+            grad: Default::default(),
+        })))
+    }
+}
+
+register_plugin!(
+    Volume,
+    "deformation_gradient",
+    "MPM-style volume evolution V = V0 |det J|, J <- (I + dt grad u) J (seed eq. 2), density from projected volume",
+    r#"{"type": "deformation_gradient", "velocity": "time_centred"}"#
+);
+
+#[derive(Debug)]
+struct DeformationRuntime {
+    velocity: GradientVelocity,
+    /// Time-centred node velocity (x, y).
+    centred: [Vec<f64>; 2],
+    v0: Column,
+    vol: Column,
+    j: [Column; 4],
+    /// Velocity gradient per particle: ∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y.
+    grad: [Vec<f64>; 4],
+}
+
+impl DeformationRuntime {
+    /// Fills `grad` with the particle velocity gradient of the chosen grid velocity.
+    fn velocity_gradient(&mut self, ctx: &VolumeContext, p: &Particles) {
+        let n = p.len();
+        for g in self.grad.iter_mut() {
+            g.resize(n, 0.0);
+        }
+        let st = ctx.state;
+        let (fu, fv): (&[f64], &[f64]) = match self.velocity {
+            GradientVelocity::EndOfStep => (&st.node_ul, &st.node_vl),
+            GradientVelocity::TimeCentred => {
+                let [cu, cv] = &mut self.centred;
+                cu.clear();
+                cu.extend(
+                    st.node_u
+                        .iter()
+                        .zip(&st.node_ul)
+                        .map(|(a, b)| 0.5 * (a + b)),
+                );
+                cv.clear();
+                cv.extend(
+                    st.node_v
+                        .iter()
+                        .zip(&st.node_vl)
+                        .map(|(a, b)| 0.5 * (a + b)),
+                );
+                (cu, cv)
+            }
+        };
+        let [uxx, uxy, vxx, vxy] = &mut self.grad;
+        ctx.transfers.gather_gradient(
+            ctx.grid,
+            Stagger::Node,
+            (&p.x, &p.y),
+            &[fu, fv],
+            &mut [uxx.as_mut_slice(), vxx.as_mut_slice()],
+            &mut [uxy.as_mut_slice(), vxy.as_mut_slice()],
+        );
+    }
+}
+
+impl VolumeRuntime for DeformationRuntime {
+    fn volume_column(&self) -> Column {
+        self.vol
+    }
+
+    fn update(
+        &mut self,
+        ctx: &VolumeContext,
+        particles: &mut Particles,
+    ) -> Result<(), SimulationError> {
+        self.velocity_gradient(ctx, particles);
+        let dt = ctx.dt;
+        let [a, b, c, d] = self.j;
+        let (_, [jxx, jxy, jyx, jyy, vol, v0]) =
+            particles.split_columns_mut([a, b, c, d, self.vol, self.v0]);
+        let [gxx, gxy, gyx, gyy] = &self.grad;
+        let bad = jxx
+            .par_iter_mut()
+            .zip(jxy.par_iter_mut())
+            .zip(jyx.par_iter_mut().zip(jyy.par_iter_mut()))
+            .zip(vol.par_iter_mut().zip(v0.par_iter()))
+            .enumerate()
+            .map(|(k, (((jxx, jxy), (jyx, jyy)), (vol, v0)))| {
+                let l = Matrix2::new(
+                    1.0 + dt * gxx[k],
+                    dt * gxy[k],
+                    dt * gyx[k],
+                    1.0 + dt * gyy[k],
+                );
+                let jm = l * Matrix2::new(*jxx, *jxy, *jyx, *jyy);
+                *jxx = jm[(0, 0)];
+                *jxy = jm[(0, 1)];
+                *jyx = jm[(1, 0)];
+                *jyy = jm[(1, 1)];
+                let det = jm.determinant();
+                *vol = *v0 * det.abs();
+                if det > 0.0 && det.is_finite() {
+                    None
+                } else {
+                    Some((k, det))
+                }
+            })
+            .find_first(|r| r.is_some())
+            .flatten();
+        if let Some((k, det)) = bad {
+            return Err(SimulationError {
+                step: ctx.step,
+                time: ctx.time,
+                place: format!("particle {k} at ({:.4}, {:.4})", particles.x[k], particles.y[k]),
+                quantity: "det J (deformation gradient)".into(),
+                value: det,
+                hint: "the particle was inverted by a step too large for the local compression: lower the CFL number".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{Axis, Boundary, Grid};
+    use crate::plugin::{Kernel, VolumeContext};
+    use crate::state::GridState;
+
+    /// Under a uniform velocity gradient the grid velocity is linear, the
+    /// interpolated gradient is exact, and J after n steps is the product of
+    /// the (I + Δt L) factors: det J matches it to round-off.
+    #[test]
+    fn determinant_update_exact_for_uniform_deformation() {
+        let grid = Grid::new(
+            Axis::new(8, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+            Axis::new(8, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+        );
+        let mut st = GridState::new(&grid, true, false);
+        let lm = Matrix2::new(0.3, -0.2, 0.5, -0.1);
+        let (nxs, nys) = grid.dims(Stagger::Node);
+        for j in 0..nys {
+            for i in 0..nxs {
+                let (x, y) = (
+                    grid.x.position(i, Stagger::Node),
+                    grid.y.position(j, Stagger::Node),
+                );
+                st.node_ul[j * nxs + i] = lm[(0, 0)] * x + lm[(0, 1)] * y;
+                st.node_vl[j * nxs + i] = lm[(1, 0)] * x + lm[(1, 1)] * y;
+            }
+        }
+        let v0 = vec![0.01; 50];
+        for order in 1..=3 {
+            let transfers = crate::plugins::kernel::BSpline { order }.build().unwrap();
+            let mut q = Particles::default();
+            for k in 0..50 {
+                q.push(
+                    0.3 + 0.008 * k as f64,
+                    0.35 + 0.005 * k as f64,
+                    0.0,
+                    0.0,
+                    1.0,
+                    1.0,
+                );
+            }
+            let mut rt = DeformationGradient {
+                velocity: GradientVelocity::EndOfStep,
+            }
+            .build(&mut q, &v0)
+            .unwrap()
+            .unwrap();
+            let dt = 0.05;
+            let mut expect = Matrix2::identity();
+            for step in 0..10 {
+                let ctx = VolumeContext {
+                    grid: &grid,
+                    transfers: transfers.as_ref(),
+                    state: &st,
+                    dt,
+                    step,
+                    time: 0.0,
+                };
+                rt.update(&ctx, &mut q).unwrap();
+                expect = (Matrix2::identity() + dt * lm) * expect;
+            }
+            let vol = q.column(rt.volume_column());
+            for &v in vol {
+                let rel = (v - 0.01 * expect.determinant()).abs() / (0.01 * expect.determinant());
+                assert!(rel < 1e-12, "order {order}: relative error {rel}");
+            }
+        }
+    }
+}

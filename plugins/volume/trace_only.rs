@@ -1,0 +1,104 @@
+//! Trace-only volume evolution: `j_p ← (1 + Δt ∇·u_p) j_p`, `V_p = V_p⁰ j_p`,
+//! the isotropic part of the deformation gradient (one number per particle).
+//!
+//! `∇·u_p` is the grid solver's own cell divergence of the time-centred
+//! velocity, interpolated to the particle: the very divergence its `p dV`
+//! work used, so each particle's volume change and its share of the work
+//! agree.
+
+use crate::error::{ScenarioError, SimulationError};
+use crate::particles::{Column, Particles};
+use crate::plugin::{VolumeContext, VolumeRuntime, VolumeUpdate};
+use crate::register_plugin;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::grid::Stagger;
+
+/// `{"type": "trace_only"}`: stores `V⁰`, `V` and the scalar `j` per particle.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TraceOnly {}
+
+#[typetag::serde(name = "trace_only")]
+impl VolumeUpdate for TraceOnly {
+    fn build(
+        &self,
+        particles: &mut Particles,
+        initial_volume: &[f64],
+    ) -> Result<Option<Box<dyn VolumeRuntime>>, ScenarioError> {
+        let v0 = particles.add_column("volume0", 0.0);
+        let vol = particles.add_column("volume", 0.0);
+        particles.column_mut(v0).copy_from_slice(initial_volume);
+        particles.column_mut(vol).copy_from_slice(initial_volume);
+        let j = particles.add_column("J", 1.0);
+        Ok(Some(Box::new(TraceRuntime {
+            v0,
+            vol,
+            j,
+            div: Vec::new(),
+        })))
+    }
+}
+
+register_plugin!(
+    Volume,
+    "trace_only",
+    "isotropic volume evolution j <- (1 + dt div u) j, V = V0 j; density from projected volume",
+    r#"{"type": "trace_only"}"#
+);
+
+#[derive(Debug)]
+struct TraceRuntime {
+    v0: Column,
+    vol: Column,
+    j: Column,
+    div: Vec<f64>,
+}
+
+impl VolumeRuntime for TraceRuntime {
+    fn volume_column(&self) -> Column {
+        self.vol
+    }
+
+    fn update(
+        &mut self,
+        ctx: &VolumeContext,
+        particles: &mut Particles,
+    ) -> Result<(), SimulationError> {
+        let n = particles.len();
+        self.div.resize(n, 0.0);
+        ctx.transfers.gather(
+            ctx.grid,
+            Stagger::Cell,
+            (&particles.x, &particles.y),
+            &[&ctx.state.cell_div],
+            &mut [&mut self.div],
+        );
+        let dt = ctx.dt;
+        let (_, [j, vol, v0]) = particles.split_columns_mut([self.j, self.vol, self.v0]);
+        let div = &self.div;
+        let bad = j
+            .par_iter_mut()
+            .zip(vol.par_iter_mut().zip(v0.par_iter()))
+            .enumerate()
+            .map(|(k, (j, (vol, v0)))| {
+                *j *= 1.0 + dt * div[k];
+                *vol = *v0 * *j;
+                (!(*j > 0.0 && j.is_finite())).then_some((k, *j))
+            })
+            .find_first(|r| r.is_some())
+            .flatten();
+        if let Some((k, jv)) = bad {
+            return Err(SimulationError {
+                step: ctx.step,
+                time: ctx.time,
+                place: format!("particle {k} at ({:.4}, {:.4})", particles.x[k], particles.y[k]),
+                quantity: "volume ratio j".into(),
+                value: jv,
+                hint: "the particle volume collapsed in a step too large for the local compression: lower the CFL number".into(),
+            });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,82 @@
+//! Conserved totals and health of a simulation.
+
+use crate::grid::Stagger;
+use crate::step::Simulation;
+use serde::Serialize;
+
+/// Totals over the particles (plus what left through outflow boundaries).
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Totals {
+    /// Mass.
+    pub mass: f64,
+    /// Momentum x.
+    pub momentum_x: f64,
+    /// Momentum y.
+    pub momentum_y: f64,
+    /// Kinetic energy.
+    pub kinetic: f64,
+    /// Internal energy.
+    pub internal: f64,
+}
+
+impl Totals {
+    /// Kinetic plus internal.
+    pub fn energy(&self) -> f64 {
+        self.kinetic + self.internal
+    }
+}
+
+/// Sums over the particles in index order (deterministic).
+pub fn totals(sim: &Simulation) -> Totals {
+    let p = &sim.particles;
+    let mut t = Totals::default();
+    for k in 0..p.len() {
+        let m = p.m[k];
+        t.mass += m;
+        t.momentum_x += m * p.u[k];
+        t.momentum_y += m * p.v[k];
+        t.kinetic += 0.5 * m * (p.u[k] * p.u[k] + p.v[k] * p.v[k]);
+        t.internal += m * p.e[k];
+    }
+    t
+}
+
+/// Relative conservation errors against the initial totals, counting what
+/// left through outflow boundaries as still present.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Conservation {
+    /// `|M + M_out − M₀| / M₀`.
+    pub mass_rel: f64,
+    /// `|E + E_out − E₀| / E₀` (kinetic + internal).
+    pub energy_rel: f64,
+    /// `|P + P_out − P₀|` (absolute: the initial momentum is often zero).
+    pub momentum_abs: f64,
+}
+
+/// Conservation errors of the current state against `initial`.
+pub fn conservation(sim: &Simulation, initial: &Totals) -> Conservation {
+    let t = totals(sim);
+    let o = &sim.outflowed;
+    Conservation {
+        mass_rel: ((t.mass + o.mass) - initial.mass).abs() / initial.mass,
+        energy_rel: ((t.energy() + o.energy) - initial.energy()).abs() / initial.energy().abs(),
+        momentum_abs: ((t.momentum_x + o.momentum_x) - initial.momentum_x)
+            .hypot((t.momentum_y + o.momentum_y) - initial.momentum_y),
+    }
+}
+
+/// Smallest density and pressure over the cells that hold mass.
+pub fn grid_minima(sim: &Simulation) -> (f64, f64) {
+    let (g, s) = (&sim.grid, &sim.state);
+    let (mut rmin, mut pmin) = (f64::INFINITY, f64::INFINITY);
+    for j in g.y.canonical(Stagger::Cell) {
+        for i in g.x.canonical(Stagger::Cell) {
+            let k = g.index(Stagger::Cell, i, j);
+            if s.cell_mass[k] > 0.0 {
+                rmin = rmin.min(s.rho[k]);
+                pmin = pmin.min(s.p[k]);
+            }
+        }
+    }
+    (rmin, pmin)
+}

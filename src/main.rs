@@ -1,0 +1,150 @@
+//! The `flipmhd` command line: run, check and list plugins.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use flipmhd::plugin::registered;
+use flipmhd::run::{run, RunOptions};
+use flipmhd::scenario::Scenario;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "flipmhd",
+    version,
+    about = "Particle-supported Lagrangian MHD (fluid PIC, FLIP-MHD)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario and write its outputs.
+    Run {
+        /// Scenario file (JSON).
+        scenario: PathBuf,
+        /// Output directory (default runs/<scenario name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Override a scenario value, e.g. --set grid.nx=512 (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+        /// Write only summary.json and history.csv (no VTK or PNG snapshots).
+        #[arg(long)]
+        no_snapshots: bool,
+    },
+    /// Validate a scenario (and build its plugins) without running it.
+    Check {
+        /// Scenario file (JSON).
+        scenario: PathBuf,
+        /// Override a scenario value (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+    },
+    /// List every registered plugin by family.
+    Plugins {
+        /// Machine-readable output.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    match real_main() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn real_main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Run {
+            scenario,
+            out,
+            threads,
+            set,
+            no_snapshots,
+        } => {
+            if threads == Some(0) {
+                anyhow::bail!("--threads 0: give at least one thread");
+            }
+            let loaded = Scenario::load(&scenario, &set)?;
+            let mut opts = RunOptions::for_scenario(&loaded.scenario);
+            if let Some(o) = out {
+                opts.out_dir = o;
+            }
+            opts.threads = threads;
+            opts.snapshots = !no_snapshots;
+            let summary = run(&loaded, &opts)
+                .with_context(|| format!("run of {} failed", scenario.display()))?;
+            println!(
+                "{}: {} steps to t = {:.4} in {:.2} s ({:.3e} particle-steps/s, {} threads)",
+                summary.scenario,
+                summary.steps,
+                summary.time,
+                summary.wall_seconds,
+                summary.particle_steps_per_second,
+                summary.threads
+            );
+            println!(
+                "  conservation: mass {:.2e}, energy {:.2e}, momentum {:.2e}",
+                summary.conservation.mass_rel,
+                summary.conservation.energy_rel,
+                summary.conservation.momentum_abs
+            );
+            for (k, v) in &summary.errors {
+                println!("  {k} = {v:.6e}");
+            }
+            println!("  outputs in {}", opts.out_dir.display());
+        }
+        Command::Check { scenario, set } => {
+            let loaded = Scenario::load(&scenario, &set)?;
+            let sim = flipmhd::step::Simulation::new(&loaded.scenario)?;
+            println!(
+                "{}: valid ({} × {} cells, {} particles)",
+                loaded.scenario.name,
+                sim.grid.x.n,
+                sim.grid.y.n,
+                sim.particles.len()
+            );
+        }
+        Command::Plugins { json } => {
+            let all = registered();
+            if json {
+                let list: Vec<_> = all
+                    .iter()
+                    .map(|p| {
+                        serde_json::json!({
+                            "family": p.family.key(),
+                            "name": p.name,
+                            "summary": p.summary,
+                            "example": serde_json::from_str::<serde_json::Value>(p.example)
+                                .unwrap_or(serde_json::Value::Null),
+                        })
+                    })
+                    .collect();
+                println!("{}", serde_json::to_string_pretty(&list)?);
+            } else {
+                let mut family = None;
+                for p in all {
+                    if family != Some(p.family) {
+                        println!("{}:", p.family.key());
+                        family = Some(p.family);
+                    }
+                    println!("  {:<24} {}", p.name, p.summary);
+                    println!("  {:<24} example: {}", "", p.example);
+                }
+            }
+        }
+    }
+    Ok(())
+}

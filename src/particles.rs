@@ -1,0 +1,192 @@
+//! Particles as a structure of arrays.
+//!
+//! The fluid columns every scene needs are named fields; a plugin that keeps
+//! per-particle state of its own (the volume update's deformation gradient, a
+//! magnetic moment) adds columns with [`Particles::add_column`] at build time,
+//! so a scene stores only what its plugins use. The store has structural
+//! methods only; algorithms borrow the columns they need.
+
+/// Handle to a plugin-owned column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Column(usize);
+
+/// All particles of a run.
+#[derive(Debug, Clone, Default)]
+pub struct Particles {
+    /// Position x.
+    pub x: Vec<f64>,
+    /// Position y.
+    pub y: Vec<f64>,
+    /// Velocity x.
+    pub u: Vec<f64>,
+    /// Velocity y.
+    pub v: Vec<f64>,
+    /// Mass (fixed).
+    pub m: Vec<f64>,
+    /// Specific internal energy.
+    pub e: Vec<f64>,
+    names: Vec<&'static str>,
+    extra: Vec<Vec<f64>>,
+}
+
+impl Particles {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// Appends one particle; plugin columns get `0.0`.
+    pub fn push(&mut self, x: f64, y: f64, u: f64, v: f64, m: f64, e: f64) {
+        self.x.push(x);
+        self.y.push(y);
+        self.u.push(u);
+        self.v.push(v);
+        self.m.push(m);
+        self.e.push(e);
+        for c in &mut self.extra {
+            c.push(0.0);
+        }
+    }
+
+    /// Adds a plugin column filled with `value`, returning its handle.
+    pub fn add_column(&mut self, name: &'static str, value: f64) -> Column {
+        self.names.push(name);
+        self.extra.push(vec![value; self.len()]);
+        Column(self.extra.len() - 1)
+    }
+
+    /// Name of a plugin column.
+    pub fn column_name(&self, c: Column) -> &'static str {
+        self.names[c.0]
+    }
+
+    /// Names and values of every plugin column, in creation order.
+    pub fn columns(&self) -> impl Iterator<Item = (&'static str, &[f64])> {
+        self.names
+            .iter()
+            .copied()
+            .zip(self.extra.iter().map(|c| c.as_slice()))
+    }
+
+    /// A plugin column.
+    pub fn column(&self, c: Column) -> &[f64] {
+        &self.extra[c.0]
+    }
+
+    /// A plugin column, mutably.
+    pub fn column_mut(&mut self, c: Column) -> &mut [f64] {
+        &mut self.extra[c.0]
+    }
+
+    /// Several distinct plugin columns mutably at once, plus read access to the fluid columns.
+    pub fn split_columns_mut<const N: usize>(
+        &mut self,
+        cols: [Column; N],
+    ) -> (FluidView<'_>, [&mut [f64]; N]) {
+        for a in 0..N {
+            for b in a + 1..N {
+                assert_ne!(cols[a], cols[b], "split_columns_mut: columns must differ");
+            }
+        }
+        let mut refs: Vec<Option<&mut Vec<f64>>> = self.extra.iter_mut().map(Some).collect();
+        let out = cols.map(|c| refs[c.0].take().expect("column handle").as_mut_slice());
+        (
+            FluidView {
+                x: &self.x,
+                y: &self.y,
+                u: &self.u,
+                v: &self.v,
+                m: &self.m,
+                e: &self.e,
+            },
+            out,
+        )
+    }
+
+    /// Keeps the particles for which `keep[p]` is true, in order.
+    pub fn retain(&mut self, keep: &[bool]) {
+        fn filter(c: &mut Vec<f64>, keep: &[bool]) {
+            let mut k = keep.iter();
+            c.retain(|_| *k.next().unwrap_or(&true));
+        }
+        for c in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.u,
+            &mut self.v,
+            &mut self.m,
+            &mut self.e,
+        ] {
+            filter(c, keep);
+        }
+        for c in &mut self.extra {
+            filter(c, keep);
+        }
+    }
+
+    /// Reorders all columns so that new particle `k` is old particle `order[k]`.
+    pub fn permute(&mut self, order: &[usize], scratch: &mut Vec<f64>) {
+        fn apply(c: &mut Vec<f64>, order: &[usize], scratch: &mut Vec<f64>) {
+            scratch.clear();
+            scratch.extend(order.iter().map(|&k| c[k]));
+            std::mem::swap(c, scratch);
+        }
+        for c in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.u,
+            &mut self.v,
+            &mut self.m,
+            &mut self.e,
+        ] {
+            apply(c, order, scratch);
+        }
+        for c in &mut self.extra {
+            apply(c, order, scratch);
+        }
+    }
+}
+
+/// Read-only view of the fluid columns.
+#[derive(Debug, Clone, Copy)]
+pub struct FluidView<'a> {
+    /// Position x.
+    pub x: &'a [f64],
+    /// Position y.
+    pub y: &'a [f64],
+    /// Velocity x.
+    pub u: &'a [f64],
+    /// Velocity y.
+    pub v: &'a [f64],
+    /// Mass.
+    pub m: &'a [f64],
+    /// Specific internal energy.
+    pub e: &'a [f64],
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn retain_and_permute_move_plugin_columns_too() {
+        let mut p = Particles::default();
+        let c = p.add_column("tag", 0.0);
+        for k in 0..5 {
+            p.push(k as f64, 0.0, 0.0, 0.0, 1.0, 1.0);
+            p.column_mut(c)[k] = 10.0 * k as f64;
+        }
+        p.retain(&[true, false, true, true, false]);
+        assert_eq!(p.x, vec![0.0, 2.0, 3.0]);
+        assert_eq!(p.column(c), &[0.0, 20.0, 30.0]);
+        let mut s = Vec::new();
+        p.permute(&[2, 0, 1], &mut s);
+        assert_eq!(p.x, vec![3.0, 0.0, 2.0]);
+        assert_eq!(p.column(c), &[30.0, 0.0, 20.0]);
+    }
+}

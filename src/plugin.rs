@@ -1,0 +1,285 @@
+//! The plugin families and their registry.
+//!
+//! Each family is a configuration trait deserialised by `typetag` from a JSON
+//! object whose `"type"` names the implementation, and (where the component
+//! has state) a runtime trait built from it. Runtime methods take whole arrays:
+//! one virtual call per step, never per particle.
+//!
+//! Every implementation also submits a [`PluginInfo`] to the `inventory`
+//! registry (use [`register_plugin!`](crate::register_plugin)), so
+//! `flipmhd plugins` can list it and a test can check its example.
+
+use crate::error::{ScenarioError, SimulationError};
+use crate::grid::Grid;
+use crate::particles::{Column, Particles};
+use crate::state::GridState;
+use crate::transfer::Transfers;
+use std::collections::BTreeMap;
+use std::fmt::Debug;
+
+/// What a plugin's `build` may look at.
+#[derive(Debug, Clone, Copy)]
+pub struct BuildContext<'a> {
+    /// The grid geometry and boundaries.
+    pub grid: &'a Grid,
+    /// Adiabatic index of the ideal-gas equation of state.
+    pub gamma: f64,
+    /// Particles per cell.
+    pub particles_per_cell: usize,
+    /// End time of the run.
+    pub t_end: f64,
+}
+
+// ---------------------------------------------------------------- kernel
+
+/// Interpolation kernel between particles and the grid.
+#[typetag::serde(tag = "type")]
+pub trait Kernel: Send + Sync + Debug {
+    /// Builds the whole-array transfer operations (validates the options).
+    fn build(&self) -> Result<Box<dyn Transfers>, ScenarioError>;
+}
+
+// ---------------------------------------------------------------- grid solver
+
+/// The Lagrangian phase on the fixed grid (step 3 of the cycle).
+#[typetag::serde(tag = "type")]
+pub trait GridSolver: Send + Sync + Debug {
+    /// Validates the options and allocates the solver's work arrays.
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn GridSolverRuntime>, ScenarioError>;
+}
+
+/// A built grid solver.
+pub trait GridSolverRuntime: Send + Sync + Debug {
+    /// Largest stable time step for the projected state (reads node velocities,
+    /// cell density and pressure, and the magnetic field when present). Returns
+    /// the step and the storage index of the cell that limits it.
+    fn stable_dt(&mut self, grid: &Grid, state: &GridState, gamma: f64, cfl: f64) -> (f64, usize);
+    /// Advances the grid over `dt`: reads `node_u/v`, `node_mass`, `cell_*`,
+    /// `rho`, `p` (and `magnetic`), writes the Lagrangian velocities
+    /// `node_ul/vl`, their increments `node_du/dv`, the cell work
+    /// `cell_work_p` (pressure) and `cell_work_q` (viscosity) and the
+    /// divergence `cell_div` they used, all with ghost layers filled.
+    fn advance(&mut self, grid: &Grid, state: &mut GridState, dt: f64);
+}
+
+// ---------------------------------------------------------------- volume update
+
+/// How particle volumes evolve (step 5 of the cycle).
+#[typetag::serde(tag = "type")]
+pub trait VolumeUpdate: Send + Sync + Debug {
+    /// Adds the columns the update keeps on particles and returns its runtime,
+    /// or `None` when volumes are fixed (then no column is added and the grid
+    /// density is `m_g / ΔV`). `initial_volume[p]` is `V_p^0`.
+    fn build(
+        &self,
+        particles: &mut Particles,
+        initial_volume: &[f64],
+    ) -> Result<Option<Box<dyn VolumeRuntime>>, ScenarioError>;
+}
+
+/// Inputs of the volume update.
+pub struct VolumeContext<'a> {
+    /// Grid geometry.
+    pub grid: &'a Grid,
+    /// Kernel transfers.
+    pub transfers: &'a dyn Transfers,
+    /// Grid state after the Lagrangian phase (`node_ul/vl` are `u^{n+1}`).
+    pub state: &'a GridState,
+    /// Time step.
+    pub dt: f64,
+    /// Completed steps so far.
+    pub step: u64,
+    /// Time at the start of the step.
+    pub time: f64,
+}
+
+/// A built volume update.
+pub trait VolumeRuntime: Send + Sync + Debug {
+    /// The particle column holding the current volume `V_p`, projected to the
+    /// grid to normalise the density.
+    fn volume_column(&self) -> Column;
+    /// Updates the particle volumes from the grid velocity gradient.
+    fn update(
+        &mut self,
+        ctx: &VolumeContext,
+        particles: &mut Particles,
+    ) -> Result<(), SimulationError>;
+}
+
+// ---------------------------------------------------------------- magnetic strategy
+
+/// How the magnetic field is represented and kept solenoidal (steps 2 and 6).
+#[typetag::serde(tag = "type")]
+pub trait MagneticStrategy: Send + Sync + Debug {
+    /// Builds the runtime, or `None` for a field-free scene (then nothing
+    /// magnetic is stored or computed).
+    fn build(
+        &self,
+        ctx: &BuildContext,
+        particles: &mut Particles,
+    ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError>;
+}
+
+/// Inputs of the magnetic steps.
+pub struct MagneticContext<'a> {
+    /// Grid geometry.
+    pub grid: &'a Grid,
+    /// Kernel transfers.
+    pub transfers: &'a dyn Transfers,
+    /// Time step (zero in the projection step).
+    pub dt: f64,
+    /// Time at the start of the step.
+    pub time: f64,
+}
+
+/// A built magnetic strategy.
+pub trait MagneticRuntime: Send + Sync + Debug {
+    /// Step 2: writes the cell-centred field into `state.magnetic`.
+    fn project(
+        &mut self,
+        ctx: &MagneticContext,
+        particles: &Particles,
+        state: &mut GridState,
+    ) -> Result<(), SimulationError>;
+    /// Step 6: advances the strategy's own representation with the flow.
+    fn advance(
+        &mut self,
+        ctx: &MagneticContext,
+        particles: &mut Particles,
+        state: &GridState,
+    ) -> Result<(), SimulationError>;
+}
+
+// ---------------------------------------------------------------- problem
+
+/// Primitive fluid state at a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FluidState {
+    /// Density (zero: vacuum, no particle is placed).
+    pub rho: f64,
+    /// Velocity x.
+    pub u: f64,
+    /// Velocity y.
+    pub v: f64,
+    /// Pressure.
+    pub p: f64,
+}
+
+/// What a problem sees when it observes the run or measures its errors.
+pub struct Observation<'a> {
+    /// Simulated time.
+    pub time: f64,
+    /// Completed steps.
+    pub step: u64,
+    /// Grid geometry.
+    pub grid: &'a Grid,
+    /// Grid state projected from the particles.
+    pub state: &'a GridState,
+    /// The particles.
+    pub particles: &'a Particles,
+    /// Adiabatic index.
+    pub gamma: f64,
+}
+
+/// Initial conditions of a test or scene, and its exact or reference solution.
+#[typetag::serde(tag = "type")]
+pub trait Problem: Send + Sync + Debug {
+    /// Checks the problem against the scenario (domain, boundaries, γ) and builds it.
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn ProblemRuntime>, ScenarioError>;
+}
+
+/// A built problem.
+pub trait ProblemRuntime: Send + Sync + Debug {
+    /// Initial state at `(x, y)`.
+    fn initial_state(&self, x: f64, y: f64) -> FluidState;
+    /// Called after every step (for time series such as a growth rate).
+    fn observe(&mut self, _obs: &Observation) {}
+    /// The problem's own error measures at the end of the run, against its
+    /// exact or reference solution (empty when it has none).
+    fn errors(&self, obs: &Observation) -> BTreeMap<String, f64>;
+}
+
+// ---------------------------------------------------------------- registry
+
+/// The plugin families.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Family {
+    /// [`Kernel`].
+    Kernel,
+    /// [`GridSolver`].
+    GridSolver,
+    /// [`VolumeUpdate`].
+    Volume,
+    /// [`MagneticStrategy`].
+    Magnetic,
+    /// [`Problem`].
+    Problem,
+}
+
+impl Family {
+    /// The scenario key of the family.
+    pub fn key(self) -> &'static str {
+        match self {
+            Family::Kernel => "kernel",
+            Family::GridSolver => "grid_solver",
+            Family::Volume => "volume",
+            Family::Magnetic => "magnetic",
+            Family::Problem => "problem",
+        }
+    }
+
+    /// Deserialises `json` as a config of this family and serialises it back
+    /// (the round trip every registered example must pass).
+    pub fn round_trip(self, json: &str) -> Result<serde_json::Value, serde_json::Error> {
+        fn rt<T: serde::Serialize + serde::de::DeserializeOwned>(
+            json: &str,
+        ) -> Result<serde_json::Value, serde_json::Error> {
+            serde_json::to_value(serde_json::from_str::<T>(json)?)
+        }
+        match self {
+            Family::Kernel => rt::<Box<dyn Kernel>>(json),
+            Family::GridSolver => rt::<Box<dyn GridSolver>>(json),
+            Family::Volume => rt::<Box<dyn VolumeUpdate>>(json),
+            Family::Magnetic => rt::<Box<dyn MagneticStrategy>>(json),
+            Family::Problem => rt::<Box<dyn Problem>>(json),
+        }
+    }
+}
+
+/// One registered implementation.
+#[derive(Debug)]
+pub struct PluginInfo {
+    /// Its family.
+    pub family: Family,
+    /// Its `type` tag.
+    pub name: &'static str,
+    /// One line on what it is.
+    pub summary: &'static str,
+    /// A valid configuration (JSON).
+    pub example: &'static str,
+}
+
+inventory::collect!(PluginInfo);
+
+/// Every registered implementation, sorted by family and name.
+pub fn registered() -> Vec<&'static PluginInfo> {
+    let mut all: Vec<_> = inventory::iter::<PluginInfo>.into_iter().collect();
+    all.sort_by(|a, b| (a.family, a.name).cmp(&(b.family, b.name)));
+    all
+}
+
+/// Registers an implementation: `register_plugin!(Kernel, "bspline", "summary", r#"{...}"#);`
+#[macro_export]
+macro_rules! register_plugin {
+    ($family:ident, $name:expr, $summary:expr, $example:expr $(,)?) => {
+        $crate::inventory::submit! {
+            $crate::plugin::PluginInfo {
+                family: $crate::plugin::Family::$family,
+                name: $name,
+                summary: $summary,
+                example: $example,
+            }
+        }
+    };
+}

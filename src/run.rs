@@ -1,0 +1,503 @@
+//! A whole run: the time loop, the problem's observations, and every output
+//! file (summary, history, VTK fields and particles, PNG pictures), each
+//! written atomically.
+
+use crate::diagnostics::{conservation, grid_minima, totals, Conservation, Totals};
+use crate::error::{OutputError, ScenarioError, SimulationError};
+use crate::grid::Stagger;
+use crate::output::atomic::write_atomic;
+use crate::output::plot::{field_png, FieldPicture};
+use crate::output::vtk::{image_data, poly_points, FieldData, NamedField, PvdCollection};
+use crate::scenario::{LoadedScenario, Scenario};
+use crate::state::FloorCounts;
+use crate::step::{PhaseTimes, Simulation};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use thiserror::Error;
+
+/// How to run.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Output directory (created if missing).
+    pub out_dir: PathBuf,
+    /// Worker threads (`None`: rayon's default, one per core).
+    pub threads: Option<usize>,
+    /// Show a progress bar when stderr is a terminal.
+    pub progress: bool,
+    /// Write the snapshot files (VTK, PNG); summary and history are always written.
+    pub snapshots: bool,
+}
+
+impl RunOptions {
+    /// Default options for a scenario: `runs/<name>/`, all cores, progress bar, snapshots.
+    pub fn for_scenario(scn: &Scenario) -> Self {
+        RunOptions {
+            out_dir: PathBuf::from("runs").join(&scn.name),
+            threads: None,
+            progress: true,
+            snapshots: true,
+        }
+    }
+}
+
+/// Why a run did not complete.
+#[derive(Debug, Error)]
+pub enum RunError {
+    /// The scenario could not be assembled.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The simulation failed; the summary (status `failed`) was written.
+    #[error("{error}\n  the summary of the failed run is in {summary_path}")]
+    Simulation {
+        /// What failed.
+        error: SimulationError,
+        /// Where the summary went.
+        summary_path: String,
+    },
+    /// An output could not be written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The thread pool could not be built.
+    #[error("cannot start {0} worker threads: {1}")]
+    Threads(usize, String),
+}
+
+/// Health of the run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Health {
+    /// Smallest cell density seen (over cells holding mass, every step).
+    pub min_density: f64,
+    /// Smallest cell pressure seen.
+    pub min_pressure: f64,
+    /// Total floor uses.
+    pub floors_used: u64,
+    /// Floor uses by kind.
+    pub floors: FloorCounts,
+}
+
+/// The machine-readable result of a run (`summary.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// `completed` or `failed`.
+    pub status: String,
+    /// The failure, when there was one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
+    /// The `--set` overrides applied.
+    pub overrides: Vec<String>,
+    /// The plugin configuration of each family.
+    pub plugins: BTreeMap<String, serde_json::Value>,
+    /// Steps taken.
+    pub steps: u64,
+    /// Requested end time.
+    pub t_end: f64,
+    /// Simulated time reached.
+    pub time: f64,
+    /// Wall time of the time loop (outputs included).
+    pub wall_seconds: f64,
+    /// Wall time of the steps alone.
+    pub step_seconds: f64,
+    /// Particles at the end.
+    pub particles: usize,
+    /// Particles at the start.
+    pub particles_initial: usize,
+    /// Interior cells.
+    pub cells: usize,
+    /// Worker threads.
+    pub threads: usize,
+    /// Particle updates per second of step time (Σ particles over steps / step seconds).
+    pub particle_steps_per_second: f64,
+    /// Cell updates per second of step time.
+    pub cell_steps_per_second: f64,
+    /// Conservation errors at the end.
+    pub conservation: Conservation,
+    /// Health.
+    pub health: Health,
+    /// The problem's own error measures against its exact or reference solution.
+    pub errors: BTreeMap<String, f64>,
+    /// Wall seconds per phase of the cycle.
+    pub phases: PhaseTimes,
+}
+
+/// One row of `history.csv`.
+#[derive(Debug, Clone, Copy)]
+struct HistoryRow {
+    step: u64,
+    time: f64,
+    dt: f64,
+    totals: Totals,
+    energy_rel: f64,
+    min_density: f64,
+    min_pressure: f64,
+    wall: f64,
+}
+
+const HISTORY_HEADER: &str = "step,time,dt,mass,momentum_x,momentum_y,kinetic_energy,internal_energy,total_energy,energy_rel_error,min_density,min_pressure,wall_seconds\n";
+
+fn history_csv(rows: &[HistoryRow]) -> String {
+    let mut s = String::from(HISTORY_HEADER);
+    for r in rows {
+        let t = &r.totals;
+        s.push_str(&format!(
+            "{},{:.12e},{:.6e},{:.12e},{:.6e},{:.6e},{:.12e},{:.12e},{:.12e},{:.3e},{:.6e},{:.6e},{:.4}\n",
+            r.step,
+            r.time,
+            r.dt,
+            t.mass,
+            t.momentum_x,
+            t.momentum_y,
+            t.kinetic,
+            t.internal,
+            t.energy(),
+            r.energy_rel,
+            r.min_density,
+            r.min_pressure,
+            r.wall
+        ));
+    }
+    s
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// Creates the output directory and proves it writable before any work.
+pub fn prepare_output_dir(dir: &Path) -> Result<(), OutputError> {
+    std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+    let probe = dir.join(".flipmhd-write-probe");
+    write_atomic(&probe, b"probe").map_err(io_err(dir))?;
+    std::fs::remove_file(&probe).map_err(io_err(dir))?;
+    Ok(())
+}
+
+/// Writes the snapshot files of the current state.
+struct Snapshots {
+    dir: PathBuf,
+    count: usize,
+    fields: PvdCollection,
+    particles: PvdCollection,
+}
+
+impl Snapshots {
+    fn write(&mut self, sim: &Simulation, scn: &Scenario) -> Result<(), OutputError> {
+        let out = &scn.output;
+        let g = &sim.grid;
+        let s = &sim.state;
+        let k = self.count;
+        let (nx, ny) = (g.x.n, g.y.n);
+        let rho = g.interior(&s.rho);
+        let p = g.interior(&s.p);
+        let e = g.interior(&s.e);
+        // Cell velocity: mean of the four corner nodes.
+        let nxn = g.x.len(Stagger::Node);
+        let (mut cu, mut cv) = (Vec::with_capacity(nx * ny), Vec::with_capacity(nx * ny));
+        for j in g.y.canonical(Stagger::Cell) {
+            for i in g.x.canonical(Stagger::Cell) {
+                let n = j * nxn + i;
+                let corners = [n, n + 1, n + nxn, n + nxn + 1];
+                cu.push(corners.iter().map(|&c| s.node_u[c]).sum::<f64>() / 4.0);
+                cv.push(corners.iter().map(|&c| s.node_v[c]).sum::<f64>() / 4.0);
+            }
+        }
+        let fmt_err = |path: &Path, reason: String| OutputError::Format {
+            path: path.display().to_string(),
+            reason,
+        };
+        if out.vtk {
+            let name = format!("fields_{k:04}.vti");
+            let path = self.dir.join(&name);
+            let bytes = image_data(
+                [g.x.lo, g.y.lo],
+                [g.x.d, g.y.d],
+                [nx, ny],
+                &[
+                    NamedField {
+                        name: "density",
+                        data: FieldData::Scalar(&rho),
+                    },
+                    NamedField {
+                        name: "pressure",
+                        data: FieldData::Scalar(&p),
+                    },
+                    NamedField {
+                        name: "specific_energy",
+                        data: FieldData::Scalar(&e),
+                    },
+                    NamedField {
+                        name: "velocity",
+                        data: FieldData::Vector2(&cu, &cv),
+                    },
+                ],
+                &[],
+                sim.time,
+            )
+            .map_err(|e| fmt_err(&path, e.to_string()))?;
+            write_atomic(&path, &bytes).map_err(io_err(&path))?;
+            self.fields.push(sim.time, &name, 0);
+            let pvd = self.dir.join("fields.pvd");
+            write_atomic(&pvd, &self.fields.to_xml()).map_err(io_err(&pvd))?;
+        }
+        if out.particles {
+            let pt = &sim.particles;
+            let name = format!("particles_{k:04}.vtp");
+            let path = self.dir.join(&name);
+            let mut fields = vec![
+                NamedField {
+                    name: "velocity",
+                    data: FieldData::Vector2(&pt.u, &pt.v),
+                },
+                NamedField {
+                    name: "mass",
+                    data: FieldData::Scalar(&pt.m),
+                },
+                NamedField {
+                    name: "specific_energy",
+                    data: FieldData::Scalar(&pt.e),
+                },
+            ];
+            for (cname, col) in pt.columns() {
+                fields.push(NamedField {
+                    name: cname,
+                    data: FieldData::Scalar(col),
+                });
+            }
+            let bytes = poly_points(&pt.x, &pt.y, &fields, sim.time)
+                .map_err(|e| fmt_err(&path, e.to_string()))?;
+            write_atomic(&path, &bytes).map_err(io_err(&path))?;
+            self.particles.push(sim.time, &name, 0);
+            let pvd = self.dir.join("particles.pvd");
+            write_atomic(&pvd, &self.particles.to_xml()).map_err(io_err(&pvd))?;
+        }
+        if out.png {
+            let speed: Vec<f64> = cu.iter().zip(&cv).map(|(a, b)| a.hypot(*b)).collect();
+            for field in &out.pictures {
+                let (values, label): (&[f64], &str) = match field.as_str() {
+                    "density" => (&rho, "density"),
+                    "pressure" => (&p, "pressure"),
+                    "specific_energy" => (&e, "specific internal energy"),
+                    "speed" => (&speed, "speed"),
+                    "velocity_x" => (&cu, "velocity x"),
+                    _ => (&cv, "velocity y"),
+                };
+                let path = self.dir.join(format!("{field}_{k:04}.png"));
+                let title = format!("{}: {label}, t = {:.4}", scn.name, sim.time);
+                let bytes = field_png(&FieldPicture {
+                    title: &title,
+                    nx,
+                    ny,
+                    values,
+                    extent: [g.x.lo, g.x.hi(), g.y.lo, g.y.hi()],
+                    colorbar_label: label,
+                    range: None,
+                })
+                .map_err(|e| fmt_err(&path, e.to_string()))?;
+                write_atomic(&path, &bytes).map_err(io_err(&path))?;
+            }
+        }
+        self.count += 1;
+        Ok(())
+    }
+}
+
+fn plugin_configs(scn: &Scenario) -> BTreeMap<String, serde_json::Value> {
+    let mut m = BTreeMap::new();
+    let mut put = |k: &str, v: serde_json::Result<serde_json::Value>| {
+        if let Ok(v) = v {
+            m.insert(k.to_string(), v);
+        }
+    };
+    put("problem", serde_json::to_value(&scn.problem));
+    put("kernel", serde_json::to_value(&scn.kernel));
+    put("grid_solver", serde_json::to_value(&scn.grid_solver));
+    if let Some(v) = &scn.volume {
+        put("volume", serde_json::to_value(v));
+    }
+    if let Some(v) = &scn.magnetic {
+        put("magnetic", serde_json::to_value(v));
+    }
+    m
+}
+
+/// Runs a loaded scenario to its end time and writes its outputs.
+pub fn run(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunError> {
+    match opts.threads {
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| RunError::Threads(n, e.to_string()))?;
+            pool.install(|| run_inner(loaded, opts))
+        }
+        None => run_inner(loaded, opts),
+    }
+}
+
+fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunError> {
+    let scn = &loaded.scenario;
+    let mut sim = Simulation::new(scn)?;
+    prepare_output_dir(&opts.out_dir)?;
+    let threads = rayon::current_num_threads();
+    let initial = totals(&sim);
+    let particles_initial = sim.particles.len();
+    let t_end = scn.time.t_end;
+    let out = &scn.output;
+    let mut snaps = Snapshots {
+        dir: opts.out_dir.clone(),
+        count: 0,
+        fields: PvdCollection::new(),
+        particles: PvdCollection::new(),
+    };
+    let (mut min_rho, mut min_p) = grid_minima(&sim);
+    let mut rows = Vec::new();
+    let started = Instant::now();
+    if opts.snapshots {
+        snaps.write(&sim, scn)?;
+    }
+    let bar = if opts.progress && std::io::stderr().is_terminal() {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {percent:>3}% ETA {eta} {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut step_seconds = 0.0;
+    let mut particle_steps = 0.0;
+    let eps = 1e-12 * t_end;
+    let mut next_out = if out.every > 0.0 {
+        out.every.min(t_end)
+    } else {
+        t_end
+    };
+    let mut failure: Option<SimulationError> = None;
+    while t_end - sim.time > eps {
+        if sim.step >= scn.time.max_steps {
+            failure = Some(SimulationError {
+                step: sim.step,
+                time: sim.time,
+                place: "the whole run".into(),
+                quantity: "steps".into(),
+                value: sim.step as f64,
+                hint: "the run needs more than time.max_steps steps: raise it, or check why the time step is so small".into(),
+            });
+            break;
+        }
+        let n = sim.particles.len() as f64;
+        let t0 = Instant::now();
+        let result = sim.step(next_out);
+        step_seconds += t0.elapsed().as_secs_f64();
+        let dt = match result {
+            Ok(dt) => dt,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        };
+        particle_steps += n;
+        let (r, p) = grid_minima(&sim);
+        min_rho = min_rho.min(r);
+        min_p = min_p.min(p);
+        sim.observe();
+        let done = t_end - sim.time <= eps;
+        if sim.step % out.history_every == 0 || done {
+            let t = totals(&sim);
+            rows.push(HistoryRow {
+                step: sim.step,
+                time: sim.time,
+                dt,
+                totals: t,
+                energy_rel: (t.energy() + sim.outflowed.energy - initial.energy())
+                    / initial.energy(),
+                min_density: r,
+                min_pressure: p,
+                wall: started.elapsed().as_secs_f64(),
+            });
+        }
+        if next_out - sim.time <= eps {
+            if let Err(e) = sim.refresh_grid() {
+                failure = Some(e);
+                break;
+            }
+            if opts.snapshots {
+                snaps.write(&sim, scn)?;
+            }
+            let path = opts.out_dir.join("history.csv");
+            write_atomic(&path, history_csv(&rows).as_bytes()).map_err(io_err(&path))?;
+            next_out = if out.every > 0.0 {
+                (next_out + out.every).min(t_end)
+            } else {
+                t_end
+            };
+        }
+        bar.set_position((1000.0 * sim.time / t_end) as u64);
+        bar.set_message(format!("step {} t = {:.4e}", sim.step, sim.time));
+    }
+    bar.finish_and_clear();
+    if failure.is_none() {
+        if let Err(e) = sim.refresh_grid() {
+            failure = Some(e);
+        }
+    }
+    let errors = if failure.is_none() {
+        sim.problem_errors()
+    } else {
+        BTreeMap::new()
+    };
+    let summary = Summary {
+        scenario: scn.name.clone(),
+        status: if failure.is_none() {
+            "completed"
+        } else {
+            "failed"
+        }
+        .into(),
+        failure: failure.as_ref().map(|e| e.to_string()),
+        overrides: loaded.overrides.clone(),
+        plugins: plugin_configs(scn),
+        steps: sim.step,
+        t_end,
+        time: sim.time,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        step_seconds,
+        particles: sim.particles.len(),
+        particles_initial,
+        cells: sim.grid.cells(),
+        threads,
+        particle_steps_per_second: particle_steps / step_seconds.max(1e-12),
+        cell_steps_per_second: sim.step as f64 * sim.grid.cells() as f64 / step_seconds.max(1e-12),
+        conservation: conservation(&sim, &initial),
+        health: Health {
+            min_density: min_rho,
+            min_pressure: min_p,
+            floors_used: sim.floor_counts.total(),
+            floors: sim.floor_counts,
+        },
+        errors,
+        phases: sim.phases,
+    };
+    let hist = opts.out_dir.join("history.csv");
+    write_atomic(&hist, history_csv(&rows).as_bytes()).map_err(io_err(&hist))?;
+    let path = opts.out_dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
+    write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
+    match failure {
+        None => Ok(summary),
+        Some(error) => Err(RunError::Simulation {
+            error,
+            summary_path: path.display().to_string(),
+        }),
+    }
+}

@@ -1,0 +1,521 @@
+//! Scenario files: one JSON object that assembles a run from plugins.
+//!
+//! Unknown fields are errors. Command-line overrides (`--set grid.nx=512`)
+//! are applied to the parsed JSON before it is checked, so they are validated
+//! exactly like the file.
+
+use crate::error::ScenarioError;
+use crate::grid::{Axis, Boundary, Grid};
+use crate::plugin::{GridSolver, Kernel, MagneticStrategy, Problem, VolumeUpdate};
+use crate::state::Floors;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A whole run.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name (default output directory `runs/<name>/`).
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// The rectangle `[x0, x1] × [y0, y1]`.
+    pub domain: Domain,
+    /// Cells per axis.
+    pub grid: GridSpec,
+    /// Boundary condition of each side.
+    pub boundaries: Boundaries,
+    /// Particle loading and transfer options.
+    pub particles: ParticleSpec,
+    /// Ideal-gas equation of state.
+    pub eos: Eos,
+    /// Time control.
+    pub time: TimeSpec,
+    /// Output choices.
+    #[serde(default)]
+    pub output: OutputSpec,
+    /// Floors (absent: none; the run fails loudly instead of clamping).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub floors: Option<Floors>,
+    /// Initial conditions and exact solution.
+    pub problem: Box<dyn Problem>,
+    /// Interpolation kernel.
+    pub kernel: Box<dyn Kernel>,
+    /// Grid solver.
+    pub grid_solver: Box<dyn GridSolver>,
+    /// Volume update (absent: fixed volumes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub volume: Option<Box<dyn VolumeUpdate>>,
+    /// Magnetic strategy (absent: hydrodynamics).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub magnetic: Option<Box<dyn MagneticStrategy>>,
+}
+
+/// The domain rectangle.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Domain {
+    /// `[x0, x1]`.
+    pub x: [f64; 2],
+    /// `[y0, y1]`.
+    pub y: [f64; 2],
+}
+
+/// Grid resolution.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridSpec {
+    /// Cells in x.
+    pub nx: usize,
+    /// Cells in y.
+    pub ny: usize,
+}
+
+/// Boundary conditions per side.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Boundaries {
+    /// x = x0.
+    pub left: Boundary,
+    /// x = x1.
+    pub right: Boundary,
+    /// y = y0.
+    pub bottom: Boundary,
+    /// y = y1.
+    pub top: Boundary,
+}
+
+/// Particle loading.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParticleSpec {
+    /// Particles per cell, a square number (an `n × n` sub-lattice).
+    pub per_cell: usize,
+    /// Random displacement of lattice positions, as a fraction of the particle spacing (0 ≤ jitter < 1).
+    #[serde(default)]
+    pub jitter: f64,
+    /// Seed of the jitter.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// PIC fraction of the velocity update (0: pure FLIP, 1: pure PIC).
+    #[serde(default)]
+    pub pic_fraction: f64,
+    /// How a cell's pressure work is shared among its particles.
+    #[serde(default)]
+    pub energy_share: EnergyShare,
+}
+
+/// How the grid's `p dV` work is handed to the particles of a cell.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EnergyShare {
+    /// In proportion to each particle's internal energy `m_p e_p` (every
+    /// particle of a cell changes `e` by the same factor, as an adiabatic
+    /// change does): keeps cold particles beside hot ones positive. Default.
+    #[default]
+    Adiabatic,
+    /// Per unit mass, the same `Δe` for every particle (classic FLIP).
+    Mass,
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// Equation of state.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Eos {
+    /// Adiabatic index, > 1.
+    pub gamma: f64,
+}
+
+/// Time control.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSpec {
+    /// End time.
+    pub t_end: f64,
+    /// Courant number in (0, 1].
+    pub cfl: f64,
+    /// Largest ratio of one step to the previous.
+    #[serde(default = "default_growth")]
+    pub dt_growth: f64,
+    /// Smallest acceptable step: a run whose step collapses below it fails.
+    #[serde(default = "default_dt_min")]
+    pub dt_min: f64,
+    /// Step budget: a run that needs more fails.
+    #[serde(default = "default_max_steps")]
+    pub max_steps: u64,
+}
+
+fn default_growth() -> f64 {
+    1.1
+}
+fn default_dt_min() -> f64 {
+    1e-12
+}
+fn default_max_steps() -> u64 {
+    1_000_000
+}
+
+/// What to write.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Simulated time between snapshots (fields, particles, pictures); 0: only the final state.
+    #[serde(default)]
+    pub every: f64,
+    /// VTK image data of the grid fields, with a `.pvd` series.
+    #[serde(default = "yes")]
+    pub vtk: bool,
+    /// VTK point data of the particles.
+    #[serde(default = "yes")]
+    pub particles: bool,
+    /// PNG pictures of the `pictures` fields.
+    #[serde(default = "yes")]
+    pub png: bool,
+    /// Fields drawn as pictures: any of `density`, `pressure`, `specific_energy`, `speed`, `velocity_x`, `velocity_y`.
+    #[serde(default = "default_pictures")]
+    pub pictures: Vec<String>,
+    /// A history row every this many steps (the last step always gets one).
+    #[serde(default = "one")]
+    pub history_every: u64,
+}
+
+fn yes() -> bool {
+    true
+}
+fn one() -> u64 {
+    1
+}
+fn default_pictures() -> Vec<String> {
+    vec!["density".into()]
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        OutputSpec {
+            every: 0.0,
+            vtk: true,
+            particles: true,
+            png: true,
+            pictures: default_pictures(),
+            history_every: 1,
+        }
+    }
+}
+
+/// The cell fields a picture can show.
+pub const PICTURE_FIELDS: &[&str] = &[
+    "density",
+    "pressure",
+    "specific_energy",
+    "speed",
+    "velocity_x",
+    "velocity_y",
+];
+
+/// A scenario with the overrides that made it.
+#[derive(Debug)]
+pub struct LoadedScenario {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The overrides as given (`path=value`).
+    pub overrides: Vec<String>,
+    /// The effective JSON (file plus overrides).
+    pub json: serde_json::Value,
+}
+
+fn parse_error(origin: &str, e: serde_json::Error) -> ScenarioError {
+    let mut message = e.to_string();
+    // serde_json appends " at line L column C"; keep the position in front only.
+    if let Some(k) = message.rfind(" at line ") {
+        message.truncate(k);
+    }
+    if message.contains("unknown field") {
+        message.push_str(
+            "\n  fix: remove the field or correct its spelling (unknown fields are errors)",
+        );
+    } else if message.contains("unknown variant") {
+        message.push_str("\n  fix: use one of the registered names (`flipmhd plugins` lists them)");
+    } else if message.contains("missing field") {
+        message.push_str("\n  fix: add the field (see the shipped scenarios in scenarios/)");
+    }
+    ScenarioError::Parse {
+        origin: origin.to_string(),
+        line: e.line(),
+        column: e.column(),
+        message,
+    }
+}
+
+/// Applies one `path=value` override to a JSON tree. The value is read as JSON
+/// when it parses (numbers, booleans, objects), else as a string.
+pub fn apply_override(json: &mut serde_json::Value, spec: &str) -> Result<(), ScenarioError> {
+    let err = |reason: String| ScenarioError::Override {
+        spec: spec.to_string(),
+        reason,
+    };
+    let (path, value) = spec
+        .split_once('=')
+        .ok_or_else(|| err("expected `path=value`".into()))?;
+    if path.is_empty() {
+        return Err(err("empty path".into()));
+    }
+    let value: serde_json::Value = serde_json::from_str(value)
+        .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+    let mut node = json;
+    let parts: Vec<&str> = path.split('.').collect();
+    for (k, part) in parts.iter().enumerate() {
+        let last = k + 1 == parts.len();
+        node = match node {
+            serde_json::Value::Object(map) => {
+                if last {
+                    map.insert(part.to_string(), value);
+                    return Ok(());
+                }
+                map.entry(part.to_string())
+                    .or_insert_with(|| serde_json::Value::Object(Default::default()))
+            }
+            serde_json::Value::Array(items) => {
+                let idx: usize = part
+                    .parse()
+                    .map_err(|_| err(format!("`{part}` indexes an array: use a number")))?;
+                let len = items.len();
+                let slot = items
+                    .get_mut(idx)
+                    .ok_or_else(|| err(format!("index {idx} out of range (length {len})")))?;
+                if last {
+                    *slot = value;
+                    return Ok(());
+                }
+                slot
+            }
+            _ => {
+                return Err(err(format!(
+                    "`{}` is not an object or array",
+                    parts[..k].join(".")
+                )))
+            }
+        };
+    }
+    Ok(())
+}
+
+impl Scenario {
+    /// Reads, overrides and validates a scenario file.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Self::from_text(&text, &path.display().to_string(), overrides)
+    }
+
+    /// Parses, overrides and validates scenario text; `origin` names it in errors.
+    pub fn from_text(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<LoadedScenario, ScenarioError> {
+        // Parse the file on its own first, so errors carry its line and column.
+        let mut json: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| parse_error(origin, e))?;
+        let scenario = if overrides.is_empty() {
+            serde_json::from_str::<Scenario>(text).map_err(|e| parse_error(origin, e))?
+        } else {
+            for o in overrides {
+                apply_override(&mut json, o)?;
+            }
+            let merged = serde_json::to_string_pretty(&json).expect("JSON value serialises");
+            serde_json::from_str::<Scenario>(&merged)
+                .map_err(|e| parse_error(&format!("{origin} (with --set overrides applied)"), e))?
+        };
+        scenario.validate()?;
+        Ok(LoadedScenario {
+            scenario,
+            overrides: overrides.to_vec(),
+            json,
+        })
+    }
+
+    /// Checks every number and their consistency (plugins check their own options when built).
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        if self.name.trim().is_empty()
+            || self
+                .name
+                .chars()
+                .any(|c| !(c.is_ascii_alphanumeric() || "_-.".contains(c)))
+        {
+            return Err(ScenarioError::invalid(
+                "name",
+                format!("`{}` is not a usable run name", self.name),
+                "use letters, digits, `_`, `-` or `.` only (it names the output directory)",
+            ));
+        }
+        for (field, [a, b]) in [("domain.x", self.domain.x), ("domain.y", self.domain.y)] {
+            if !(a.is_finite() && b.is_finite()) || b <= a {
+                return Err(ScenarioError::invalid(
+                    field,
+                    format!("is [{a}, {b}]: needs two finite numbers, the second larger"),
+                    "give the lower and upper coordinate, e.g. [0.0, 1.0]",
+                ));
+            }
+        }
+        for (field, n) in [("grid.nx", self.grid.nx), ("grid.ny", self.grid.ny)] {
+            if !(2..=1 << 16).contains(&n) {
+                return Err(ScenarioError::invalid(
+                    field,
+                    format!("is {n}: needs between 2 and 65536 cells"),
+                    "give a cell count of at least 2",
+                ));
+            }
+        }
+        let b = &self.boundaries;
+        for (axis, lo, hi) in [("x", b.left, b.right), ("y", b.bottom, b.top)] {
+            if (lo == Boundary::Periodic) != (hi == Boundary::Periodic) {
+                return Err(ScenarioError::invalid(
+                    format!("boundaries ({axis})"),
+                    "is periodic on one side only",
+                    "make both sides of the axis periodic, or neither",
+                ));
+            }
+        }
+        let ppc = self.particles.per_cell;
+        let root = (ppc as f64).sqrt().round() as usize;
+        if ppc == 0 || root * root != ppc || ppc > 256 {
+            return Err(ScenarioError::invalid(
+                "particles.per_cell",
+                format!(
+                    "is {ppc}: needs a square number from 1 to 256 (an n × n lattice per cell)"
+                ),
+                "use 1, 4, 9, 16, …",
+            ));
+        }
+        let jitter = self.particles.jitter;
+        if !(0.0..1.0).contains(&jitter) {
+            return Err(ScenarioError::invalid(
+                "particles.jitter",
+                format!("is {jitter}: needs 0 ≤ jitter < 1 (a fraction of the particle spacing)"),
+                "use 0 for a regular lattice or a small fraction such as 0.01",
+            ));
+        }
+        let pic = self.particles.pic_fraction;
+        if !(0.0..=1.0).contains(&pic) {
+            return Err(ScenarioError::invalid(
+                "particles.pic_fraction",
+                format!("is {pic}: needs 0 ≤ pic_fraction ≤ 1"),
+                "use 0 for pure FLIP, 1 for pure PIC",
+            ));
+        }
+        let g = self.eos.gamma;
+        if !(g.is_finite() && g > 1.0) {
+            return Err(ScenarioError::invalid(
+                "eos.gamma",
+                format!("is {g}: the adiabatic index must be a finite number > 1"),
+                "use e.g. 1.4 or 5/3 = 1.6666666666666667",
+            ));
+        }
+        let t = &self.time;
+        if !(t.t_end.is_finite() && t.t_end > 0.0) {
+            return Err(ScenarioError::invalid(
+                "time.t_end",
+                format!("is {}: needs a finite positive end time", t.t_end),
+                "give the simulated time to reach",
+            ));
+        }
+        if !(t.cfl > 0.0 && t.cfl <= 1.0) {
+            return Err(ScenarioError::invalid(
+                "time.cfl",
+                format!("is {}: the Courant number must lie in (0, 1]", t.cfl),
+                "use e.g. 0.4",
+            ));
+        }
+        if !(t.dt_growth.is_finite() && t.dt_growth >= 1.0) {
+            return Err(ScenarioError::invalid(
+                "time.dt_growth",
+                format!("is {}: needs a finite number ≥ 1", t.dt_growth),
+                "use e.g. 1.1",
+            ));
+        }
+        if !(t.dt_min.is_finite() && t.dt_min > 0.0 && t.dt_min < t.t_end) {
+            return Err(ScenarioError::invalid(
+                "time.dt_min",
+                format!("is {}: needs 0 < dt_min < t_end", t.dt_min),
+                "use e.g. 1e-12",
+            ));
+        }
+        if t.max_steps == 0 {
+            return Err(ScenarioError::invalid(
+                "time.max_steps",
+                "is 0",
+                "allow at least one step",
+            ));
+        }
+        let o = &self.output;
+        if !(o.every.is_finite() && o.every >= 0.0) {
+            return Err(ScenarioError::invalid(
+                "output.every",
+                format!("is {}: needs a finite number ≥ 0", o.every),
+                "use 0 for the final state only",
+            ));
+        }
+        if o.history_every == 0 {
+            return Err(ScenarioError::invalid(
+                "output.history_every",
+                "is 0",
+                "use 1 for a row every step",
+            ));
+        }
+        for f in &o.pictures {
+            if !PICTURE_FIELDS.contains(&f.as_str()) {
+                return Err(ScenarioError::invalid(
+                    "output.pictures",
+                    format!("names `{f}`, which is not a picture field"),
+                    format!("use any of {}", PICTURE_FIELDS.join(", ")),
+                ));
+            }
+        }
+        if let Some(f) = &self.floors {
+            for (field, v) in [
+                ("floors.density", f.density),
+                ("floors.pressure", f.pressure),
+                ("floors.specific_energy", f.specific_energy),
+            ] {
+                if let Some(v) = v {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(ScenarioError::invalid(
+                            field,
+                            format!("is {v}: a floor must be finite and positive"),
+                            "remove it or give a small positive value",
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The grid the scenario describes.
+    pub fn build_grid(&self) -> Grid {
+        let b = &self.boundaries;
+        Grid::new(
+            Axis::new(
+                self.grid.nx,
+                self.domain.x[0],
+                self.domain.x[1],
+                b.left,
+                b.right,
+            ),
+            Axis::new(
+                self.grid.ny,
+                self.domain.y[0],
+                self.domain.y[1],
+                b.bottom,
+                b.top,
+            ),
+        )
+    }
+}

@@ -1,0 +1,196 @@
+//! Grid fields of the staggered grid: velocity and mass on nodes; mass,
+//! energy, volume, density and pressure in cells.
+
+use crate::grid::{Grid, Stagger};
+
+/// Cell-centred in-plane magnetic field (present only in magnetic scenes).
+#[derive(Debug, Clone)]
+pub struct CellVector {
+    /// x component.
+    pub x: Vec<f64>,
+    /// y component.
+    pub y: Vec<f64>,
+}
+
+/// Every grid field of the cycle, with ghost layers.
+#[derive(Debug, Clone)]
+pub struct GridState {
+    /// Node mass `Σ m_p W_pn`.
+    pub node_mass: Vec<f64>,
+    /// Node velocity `u^n` (x).
+    pub node_u: Vec<f64>,
+    /// Node velocity `u^n` (y).
+    pub node_v: Vec<f64>,
+    /// Lagrangian node velocity `u^L` after the grid solve (x).
+    pub node_ul: Vec<f64>,
+    /// Lagrangian node velocity (y).
+    pub node_vl: Vec<f64>,
+    /// Increment `u^L - u^n` (x).
+    pub node_du: Vec<f64>,
+    /// Increment (y).
+    pub node_dv: Vec<f64>,
+    /// Cell mass `Σ m_p W_pc`.
+    pub cell_mass: Vec<f64>,
+    /// Cell internal energy `Σ m_p e_p W_pc`.
+    pub cell_energy: Vec<f64>,
+    /// Cell projected volume `Σ V_p W_pc` (only with a volume update).
+    pub cell_volume: Option<Vec<f64>>,
+    /// Density.
+    pub rho: Vec<f64>,
+    /// Specific internal energy.
+    pub e: Vec<f64>,
+    /// Pressure.
+    pub p: Vec<f64>,
+    /// Pressure work of the Lagrangian phase per cell, `−Δt ΔV p D(ū)`
+    /// (internal energy gained by the cell's particles).
+    pub cell_work_p: Vec<f64>,
+    /// Viscous work per cell, `−Δt ΔV q D(ū)` (never negative).
+    pub cell_work_q: Vec<f64>,
+    /// Cell divergence of the time-centred velocity `(uⁿ + u^L)/2` of the
+    /// Lagrangian phase: the divergence its `p dV` work used.
+    pub cell_div: Vec<f64>,
+    /// Magnetic field (only in magnetic scenes).
+    pub magnetic: Option<CellVector>,
+}
+
+impl GridState {
+    /// Allocates the fields a scene needs.
+    pub fn new(grid: &Grid, with_volume: bool, with_magnetic: bool) -> Self {
+        let n = || grid.field(Stagger::Node);
+        let c = || grid.field(Stagger::Cell);
+        GridState {
+            node_mass: n(),
+            node_u: n(),
+            node_v: n(),
+            node_ul: n(),
+            node_vl: n(),
+            node_du: n(),
+            node_dv: n(),
+            cell_mass: c(),
+            cell_energy: c(),
+            cell_volume: with_volume.then(c),
+            rho: c(),
+            e: c(),
+            p: c(),
+            cell_work_p: c(),
+            cell_work_q: c(),
+            cell_div: c(),
+            magnetic: with_magnetic.then(|| CellVector { x: c(), y: c() }),
+        }
+    }
+}
+
+/// Optional floors, applied only when the scenario asks; every use is counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Floors {
+    /// Minimum grid density (cells that hold mass).
+    #[serde(default)]
+    pub density: Option<f64>,
+    /// Minimum grid pressure.
+    #[serde(default)]
+    pub pressure: Option<f64>,
+    /// Minimum particle specific internal energy.
+    #[serde(default)]
+    pub specific_energy: Option<f64>,
+}
+
+/// How often each floor acted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct FloorCounts {
+    /// Density floor uses.
+    pub density: u64,
+    /// Pressure floor uses.
+    pub pressure: u64,
+    /// Specific-energy floor uses.
+    pub specific_energy: u64,
+}
+
+impl FloorCounts {
+    /// Total uses.
+    pub fn total(&self) -> u64 {
+        self.density + self.pressure + self.specific_energy
+    }
+}
+
+/// Turns the folded deposits into primitive fields: `u = P/m` on nodes (zero
+/// normal velocity on walls), `e = E/m`, `ρ = m / V` (projected volume when a
+/// volume update runs, else the cell area) and `p = (γ-1)ρe` in cells; fills
+/// the ghost layers.
+pub fn derive_primitives(
+    grid: &Grid,
+    s: &mut GridState,
+    gamma: f64,
+    floors: Option<&Floors>,
+    counts: &mut FloorCounts,
+) {
+    let nxs = grid.x.len(Stagger::Node);
+    for (k, ((m, u), v)) in s
+        .node_mass
+        .iter()
+        .zip(s.node_u.iter_mut())
+        .zip(s.node_v.iter_mut())
+        .enumerate()
+    {
+        if *m > 0.0 {
+            *u /= m;
+            *v /= m;
+        } else {
+            *u = 0.0;
+            *v = 0.0;
+        }
+        let (i, j) = (k % nxs, k / nxs);
+        if grid.x.is_wall_node(i) {
+            *u = 0.0;
+        }
+        if grid.y.is_wall_node(j) {
+            *v = 0.0;
+        }
+    }
+    grid.fill(Stagger::Node, &mut s.node_mass, None);
+    grid.fill(Stagger::Node, &mut s.node_u, Some(0));
+    grid.fill(Stagger::Node, &mut s.node_v, Some(1));
+
+    let area = grid.cell_area();
+    let (rho_floor, p_floor) = floors.map_or((None, None), |f| (f.density, f.pressure));
+    for k in 0..s.cell_mass.len() {
+        let m = s.cell_mass[k];
+        if m > 0.0 {
+            let vol = s.cell_volume.as_ref().map_or(area, |v| v[k]);
+            let mut rho = if vol > 0.0 { m / vol } else { m / area };
+            if let Some(f) = rho_floor {
+                if rho < f {
+                    rho = f;
+                    counts.density += 1;
+                }
+            }
+            let e = s.cell_energy[k] / m;
+            let mut p = (gamma - 1.0) * rho * e;
+            if let Some(f) = p_floor {
+                if p < f {
+                    p = f;
+                    counts.pressure += 1;
+                }
+            }
+            s.rho[k] = rho;
+            s.e[k] = e;
+            s.p[k] = p;
+        } else {
+            s.rho[k] = 0.0;
+            s.e[k] = 0.0;
+            s.p[k] = 0.0;
+        }
+    }
+    for f in [
+        &mut s.cell_mass,
+        &mut s.cell_energy,
+        &mut s.rho,
+        &mut s.e,
+        &mut s.p,
+    ] {
+        grid.fill(Stagger::Cell, f, None);
+    }
+    if let Some(v) = s.cell_volume.as_mut() {
+        grid.fill(Stagger::Cell, v, None);
+    }
+}

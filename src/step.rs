@@ -1,0 +1,682 @@
+//! The simulation and its time step: the four-step particle-in-cell cycle.
+//!
+//! 1. particles → grid (mass, momentum, energy, volume);
+//! 2. magnetic field on the grid (the magnetic strategy);
+//! 0. time step from the projected state;
+//! 3. Lagrangian phase on the fixed grid (the grid solver);
+//! 4. grid → particles (FLIP increments, optional PIC blend);
+//! 5. volume update;
+//! 6. magnetic advance;
+//! 7. particle push with the grid velocity, and particle boundaries.
+
+use crate::error::{ScenarioError, SimulationError};
+use crate::grid::{Boundary, Grid, Stagger};
+use crate::particles::Particles;
+use crate::plugin::{
+    BuildContext, GridSolverRuntime, MagneticContext, MagneticRuntime, Observation, ProblemRuntime,
+    VolumeContext, VolumeRuntime,
+};
+use crate::scenario::{EnergyShare, Scenario};
+use crate::state::{derive_primitives, FloorCounts, Floors, GridState};
+use crate::transfer::{DepositWorkspace, Source, Transfers};
+use rand::{Rng, SeedableRng};
+use std::time::Instant;
+
+/// Seconds spent in each phase of the cycle.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Particles → grid, including the derivation of primitives.
+    pub p2g: f64,
+    /// Magnetic projection and advance.
+    pub magnetic: f64,
+    /// Time-step estimate and grid solve.
+    pub grid_solve: f64,
+    /// Grid → particles.
+    pub g2p: f64,
+    /// Volume update.
+    pub volume: f64,
+    /// Particle push and boundaries.
+    pub push: f64,
+}
+
+/// Totals removed through outflow boundaries.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Outflowed {
+    /// Mass.
+    pub mass: f64,
+    /// Momentum x.
+    pub momentum_x: f64,
+    /// Momentum y.
+    pub momentum_y: f64,
+    /// Kinetic plus internal energy.
+    pub energy: f64,
+}
+
+#[derive(Debug, Default)]
+struct Scratch {
+    ul: Vec<f64>,
+    vl: Vec<f64>,
+    du: Vec<f64>,
+    dv: Vec<f64>,
+    de: Vec<f64>,
+    dq: Vec<f64>,
+    work: Vec<f64>,
+    visc: Vec<f64>,
+    keep: Vec<bool>,
+}
+
+/// A running simulation.
+#[derive(Debug)]
+pub struct Simulation {
+    /// Grid geometry.
+    pub grid: Grid,
+    /// The particles.
+    pub particles: Particles,
+    /// Grid fields of the latest projection.
+    pub state: GridState,
+    /// Adiabatic index.
+    pub gamma: f64,
+    /// Courant number.
+    pub cfl: f64,
+    /// Step growth cap.
+    pub dt_growth: f64,
+    /// Smallest acceptable step.
+    pub dt_min: f64,
+    /// PIC fraction of the velocity update.
+    pub pic_fraction: f64,
+    /// How a cell's pressure work is shared among its particles.
+    pub energy_share: EnergyShare,
+    /// Simulated time.
+    pub time: f64,
+    /// Completed steps.
+    pub step: u64,
+    /// Last step size.
+    pub last_dt: Option<f64>,
+    /// Floors, if the scenario asks for them.
+    pub floors: Option<Floors>,
+    /// Floor uses so far.
+    pub floor_counts: FloorCounts,
+    /// Totals that left through outflow boundaries.
+    pub outflowed: Outflowed,
+    /// Wall time per phase.
+    pub phases: PhaseTimes,
+    /// The problem (initial state, observation, errors).
+    pub problem: Box<dyn ProblemRuntime>,
+    transfers: Box<dyn Transfers>,
+    solver: Box<dyn GridSolverRuntime>,
+    volume: Option<Box<dyn VolumeRuntime>>,
+    magnetic: Option<Box<dyn MagneticRuntime>>,
+    deposit_ws: DepositWorkspace,
+    scratch: Scratch,
+}
+
+impl Simulation {
+    /// Assembles a simulation from a validated scenario: builds every plugin and
+    /// loads the particles on an `n × n` lattice per cell.
+    pub fn new(scn: &Scenario) -> Result<Self, ScenarioError> {
+        let grid = scn.build_grid();
+        let ctx = BuildContext {
+            grid: &grid,
+            gamma: scn.eos.gamma,
+            particles_per_cell: scn.particles.per_cell,
+            t_end: scn.time.t_end,
+        };
+        let transfers = scn.kernel.build()?;
+        let problem = scn.problem.build(&ctx)?;
+        let solver = scn.grid_solver.build(&ctx)?;
+        let (particles, v0) = load_particles(scn, &grid, problem.as_ref())?;
+        let mut particles = particles;
+        let volume = match &scn.volume {
+            Some(v) => v.build(&mut particles, &v0)?,
+            None => None,
+        };
+        let magnetic = match &scn.magnetic {
+            Some(m) => m.build(&ctx, &mut particles)?,
+            None => None,
+        };
+        let state = GridState::new(&grid, volume.is_some(), magnetic.is_some());
+        let mut sim = Simulation {
+            grid,
+            particles,
+            state,
+            gamma: scn.eos.gamma,
+            cfl: scn.time.cfl,
+            dt_growth: scn.time.dt_growth,
+            dt_min: scn.time.dt_min,
+            pic_fraction: scn.particles.pic_fraction,
+            energy_share: scn.particles.energy_share,
+            time: 0.0,
+            step: 0,
+            last_dt: None,
+            floors: scn.floors,
+            floor_counts: FloorCounts::default(),
+            outflowed: Outflowed::default(),
+            phases: PhaseTimes::default(),
+            problem,
+            transfers,
+            solver,
+            volume,
+            magnetic,
+            deposit_ws: DepositWorkspace::default(),
+            scratch: Scratch::default(),
+        };
+        sim.refresh_grid().map_err(|e| {
+            ScenarioError::invalid("magnetic", e.to_string(), "check the initial field")
+        })?;
+        Ok(sim)
+    }
+
+    /// The kernel transfers (for diagnostics and plugins).
+    pub fn transfers(&self) -> &dyn Transfers {
+        self.transfers.as_ref()
+    }
+
+    /// Whether the scene has a volume update.
+    pub fn has_volume_update(&self) -> bool {
+        self.volume.is_some()
+    }
+
+    /// Whether the scene has a magnetic field.
+    pub fn has_magnetic(&self) -> bool {
+        self.magnetic.is_some()
+    }
+
+    fn observation(&self) -> Observation<'_> {
+        Observation {
+            time: self.time,
+            step: self.step,
+            grid: &self.grid,
+            state: &self.state,
+            particles: &self.particles,
+            gamma: self.gamma,
+        }
+    }
+
+    /// Lets the problem observe the current state (after every step).
+    pub fn observe(&mut self) {
+        let obs = Observation {
+            time: self.time,
+            step: self.step,
+            grid: &self.grid,
+            state: &self.state,
+            particles: &self.particles,
+            gamma: self.gamma,
+        };
+        self.problem.observe(&obs);
+    }
+
+    /// The problem's error measures for the current state (call after [`Simulation::refresh_grid`]).
+    pub fn problem_errors(&self) -> std::collections::BTreeMap<String, f64> {
+        self.problem.errors(&self.observation())
+    }
+
+    /// Re-projects the particles to the grid (steps 1 and 2 only), so that the
+    /// grid state describes the particles at the current time.
+    pub fn refresh_grid(&mut self) -> Result<(), SimulationError> {
+        self.project_to_grid();
+        self.project_magnetic()
+    }
+
+    /// Step 1: particles → grid.
+    fn project_to_grid(&mut self) {
+        let t0 = Instant::now();
+        let p = &self.particles;
+        let s = &mut self.state;
+        let pos = (p.x.as_slice(), p.y.as_slice());
+        self.transfers.deposit(
+            &self.grid,
+            Stagger::Node,
+            pos,
+            &[
+                Source::plain(&p.m),
+                Source::scaled(&p.u, &p.m),
+                Source::scaled(&p.v, &p.m),
+            ],
+            &mut [&mut s.node_mass, &mut s.node_u, &mut s.node_v],
+            &mut self.deposit_ws,
+        );
+        let vol_col = self.volume.as_ref().map(|v| v.volume_column());
+        match (vol_col, s.cell_volume.as_mut()) {
+            (Some(c), Some(cv)) => self.transfers.deposit(
+                &self.grid,
+                Stagger::Cell,
+                pos,
+                &[
+                    Source::plain(&p.m),
+                    Source::scaled(&p.e, &p.m),
+                    Source::plain(p.column(c)),
+                ],
+                &mut [&mut s.cell_mass, &mut s.cell_energy, cv],
+                &mut self.deposit_ws,
+            ),
+            _ => self.transfers.deposit(
+                &self.grid,
+                Stagger::Cell,
+                pos,
+                &[Source::plain(&p.m), Source::scaled(&p.e, &p.m)],
+                &mut [&mut s.cell_mass, &mut s.cell_energy],
+                &mut self.deposit_ws,
+            ),
+        }
+        let g = &self.grid;
+        g.fold(Stagger::Node, &mut s.node_mass, None);
+        g.fold(Stagger::Node, &mut s.node_u, Some(0));
+        g.fold(Stagger::Node, &mut s.node_v, Some(1));
+        g.fold(Stagger::Cell, &mut s.cell_mass, None);
+        g.fold(Stagger::Cell, &mut s.cell_energy, None);
+        if let Some(cv) = s.cell_volume.as_mut() {
+            g.fold(Stagger::Cell, cv, None);
+        }
+        derive_primitives(
+            g,
+            s,
+            self.gamma,
+            self.floors.as_ref(),
+            &mut self.floor_counts,
+        );
+        self.phases.p2g += t0.elapsed().as_secs_f64();
+    }
+
+    /// Step 2: the magnetic field on the grid.
+    fn project_magnetic(&mut self) -> Result<(), SimulationError> {
+        if let Some(m) = self.magnetic.as_mut() {
+            let t0 = Instant::now();
+            let ctx = MagneticContext {
+                grid: &self.grid,
+                transfers: self.transfers.as_ref(),
+                dt: 0.0,
+                time: self.time,
+            };
+            m.project(&ctx, &self.particles, &mut self.state)?;
+            self.phases.magnetic += t0.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+
+    fn fail(&self, place: String, quantity: &str, value: f64, hint: &str) -> SimulationError {
+        SimulationError {
+            step: self.step,
+            time: self.time,
+            place,
+            quantity: quantity.to_string(),
+            value,
+            hint: hint.to_string(),
+        }
+    }
+
+    fn cell_name(&self, k: usize) -> String {
+        let nxs = self.grid.x.len(Stagger::Cell);
+        let (i, j) = (k % nxs, k / nxs);
+        format!(
+            "cell ({}, {}) at ({:.4}, {:.4})",
+            i as isize - crate::grid::GHOST as isize,
+            j as isize - crate::grid::GHOST as isize,
+            self.grid.x.position(i, Stagger::Cell),
+            self.grid.y.position(j, Stagger::Cell)
+        )
+    }
+
+    /// Step 0: the time step, capped by growth and by `t_limit - time`.
+    fn time_step(&mut self, t_limit: f64) -> Result<f64, SimulationError> {
+        let (stable, at) = self
+            .solver
+            .stable_dt(&self.grid, &self.state, self.gamma, self.cfl);
+        let mut dt = stable;
+        if let Some(last) = self.last_dt {
+            dt = dt.min(last * self.dt_growth);
+        }
+        let remaining = t_limit - self.time;
+        if dt >= remaining {
+            dt = remaining;
+        } else if dt > 0.5 * remaining {
+            // Split the remainder evenly rather than leave a sliver.
+            dt = 0.5 * remaining;
+        }
+        if !(stable.is_finite() && stable >= self.dt_min) {
+            return Err(self.fail(
+                self.cell_name(at),
+                "stable time step",
+                stable,
+                "the signal speed diverged or the grid collapsed: check the initial state, lower the CFL number, or add a volume update",
+            ));
+        }
+        Ok(dt)
+    }
+
+    /// Advances one step, not past `t_limit`. Returns the step size.
+    pub fn step(&mut self, t_limit: f64) -> Result<f64, SimulationError> {
+        if self.step > 0 {
+            self.project_to_grid(); // 1
+            self.project_magnetic()?; // 2
+        }
+        let t0 = Instant::now();
+        let dt = self.time_step(t_limit)?; // 0
+        self.solver.advance(&self.grid, &mut self.state, dt); // 3
+        self.phases.grid_solve += t0.elapsed().as_secs_f64();
+        self.interpolate_to_particles()?; // 4
+        if let Some(vol) = self.volume.as_mut() {
+            let t0 = Instant::now();
+            let ctx = VolumeContext {
+                grid: &self.grid,
+                transfers: self.transfers.as_ref(),
+                state: &self.state,
+                dt,
+                step: self.step,
+                time: self.time,
+            };
+            vol.update(&ctx, &mut self.particles)?; // 5
+            self.phases.volume += t0.elapsed().as_secs_f64();
+        }
+        if let Some(m) = self.magnetic.as_mut() {
+            let t0 = Instant::now();
+            let ctx = MagneticContext {
+                grid: &self.grid,
+                transfers: self.transfers.as_ref(),
+                dt,
+                time: self.time,
+            };
+            m.advance(&ctx, &mut self.particles, &self.state)?; // 6
+            self.phases.magnetic += t0.elapsed().as_secs_f64();
+        }
+        self.push_particles(dt)?; // 7
+        self.time += dt;
+        self.step += 1;
+        self.last_dt = Some(dt);
+        Ok(dt)
+    }
+
+    /// Step 4: FLIP increments of velocity and energy, with the PIC blend.
+    fn interpolate_to_particles(&mut self) -> Result<(), SimulationError> {
+        let t0 = Instant::now();
+        let n = self.particles.len();
+        let sc = &mut self.scratch;
+        for a in [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv, &mut sc.de] {
+            a.resize(n, 0.0);
+        }
+        let p = &mut self.particles;
+        let s = &self.state;
+        let pos = (p.x.as_slice(), p.y.as_slice());
+        self.transfers.gather(
+            &self.grid,
+            Stagger::Node,
+            pos,
+            &[&s.node_ul, &s.node_vl, &s.node_du, &s.node_dv],
+            &mut [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv],
+        );
+        // The cell's work goes to its particles: the pressure part either in
+        // proportion to each particle's internal energy (`adiabatic`: every
+        // particle of a cell changes e by the same factor, as in an adiabatic
+        // change, so cold particles beside hot ones never go negative), or
+        // per unit mass (`mass`: classic FLIP); the viscous part per unit mass.
+        // Both conserve the total exactly.
+        sc.work.clear();
+        match self.energy_share {
+            EnergyShare::Adiabatic => {
+                sc.work
+                    .extend(s.cell_work_p.iter().zip(&s.cell_energy).map(|(w, e)| {
+                        if *e > 0.0 {
+                            w / e
+                        } else {
+                            0.0
+                        }
+                    }))
+            }
+            EnergyShare::Mass => {
+                sc.work
+                    .extend(s.cell_work_p.iter().zip(&s.cell_mass).map(|(w, m)| {
+                        if *m > 0.0 {
+                            w / m
+                        } else {
+                            0.0
+                        }
+                    }))
+            }
+        }
+        sc.visc.clear();
+        sc.visc
+            .extend(
+                s.cell_work_q
+                    .iter()
+                    .zip(&s.cell_mass)
+                    .map(|(w, m)| if *m > 0.0 { w / m } else { 0.0 }),
+            );
+        sc.dq.resize(n, 0.0);
+        self.transfers.gather(
+            &self.grid,
+            Stagger::Cell,
+            pos,
+            &[&sc.work, &sc.visc],
+            &mut [&mut sc.de, &mut sc.dq],
+        );
+        if self.energy_share == EnergyShare::Adiabatic {
+            for k in 0..n {
+                sc.de[k] *= p.e[k];
+            }
+        }
+        for k in 0..n {
+            sc.de[k] += sc.dq[k];
+        }
+        let a = self.pic_fraction;
+        for k in 0..n {
+            p.u[k] = (1.0 - a) * (p.u[k] + sc.du[k]) + a * sc.ul[k];
+            p.v[k] = (1.0 - a) * (p.v[k] + sc.dv[k]) + a * sc.vl[k];
+            p.e[k] += sc.de[k];
+        }
+        let e_floor = self.floors.and_then(|f| f.specific_energy);
+        let mut bad = None;
+        for k in 0..n {
+            let e = p.e[k];
+            if e > 0.0 && e.is_finite() && p.u[k].is_finite() && p.v[k].is_finite() {
+                continue;
+            }
+            match e_floor {
+                Some(f) if e.is_finite() && p.u[k].is_finite() && p.v[k].is_finite() => {
+                    p.e[k] = f;
+                    self.floor_counts.specific_energy += 1;
+                }
+                _ => {
+                    bad = Some(k);
+                    break;
+                }
+            }
+        }
+        self.phases.g2p += t0.elapsed().as_secs_f64();
+        if let Some(k) = bad {
+            let p = &self.particles;
+            let (q, v) = if !p.e[k].is_finite() || p.e[k] <= 0.0 {
+                ("specific internal energy", p.e[k])
+            } else {
+                ("velocity", p.u[k].hypot(p.v[k]))
+            };
+            return Err(self.fail(
+                format!("particle {k} at ({:.4}, {:.4})", p.x[k], p.y[k]),
+                q,
+                v,
+                "an explicit step too large for the flow, or a near-vacuum region: lower the CFL number, raise the artificial viscosity, or set floors.specific_energy",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Step 7: `x_p += Δt u^L(x_p)`, then the particle boundaries.
+    fn push_particles(&mut self, dt: f64) -> Result<(), SimulationError> {
+        let t0 = Instant::now();
+        let p = &mut self.particles;
+        let sc = &mut self.scratch;
+        let n = p.len();
+        let (ax, ay) = (&self.grid.x, &self.grid.y);
+        sc.keep.clear();
+        sc.keep.resize(n, true);
+        let mut removed = 0usize;
+        for k in 0..n {
+            let x = p.x[k] + dt * sc.ul[k];
+            let y = p.y[k] + dt * sc.vl[k];
+            let (x, keep_x) = apply_boundary(x, &mut p.u[k], ax.lo, ax.hi(), ax.lower, ax.upper);
+            let (y, keep_y) = apply_boundary(y, &mut p.v[k], ay.lo, ay.hi(), ay.lower, ay.upper);
+            p.x[k] = x;
+            p.y[k] = y;
+            if !(keep_x && keep_y) {
+                sc.keep[k] = false;
+                removed += 1;
+            }
+        }
+        if removed > 0 {
+            for k in 0..n {
+                if !sc.keep[k] {
+                    let (m, u, v) = (p.m[k], p.u[k], p.v[k]);
+                    self.outflowed.mass += m;
+                    self.outflowed.momentum_x += m * u;
+                    self.outflowed.momentum_y += m * v;
+                    self.outflowed.energy += m * (0.5 * (u * u + v * v) + p.e[k]);
+                }
+            }
+            p.retain(&sc.keep);
+        }
+        self.phases.push += t0.elapsed().as_secs_f64();
+        let p = &self.particles;
+        if let Some(k) = (0..p.len()).find(|&k| !(p.x[k].is_finite() && p.y[k].is_finite())) {
+            return Err(self.fail(
+                format!("particle {k}"),
+                "position",
+                p.x[k],
+                "the velocity diverged: lower the CFL number",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Applies one axis' boundaries to a pushed coordinate; returns the new
+/// coordinate and whether the particle stays. Walls reflect the position and
+/// the normal velocity; periodic sides wrap; outflow removes.
+fn apply_boundary(
+    x: f64,
+    vel: &mut f64,
+    lo: f64,
+    hi: f64,
+    lower: Boundary,
+    upper: Boundary,
+) -> (f64, bool) {
+    if x >= lo && x < hi {
+        return (x, true);
+    }
+    let len = hi - lo;
+    match (x < lo, lower, upper) {
+        (_, Boundary::Periodic, _) => {
+            let mut w = lo + (x - lo).rem_euclid(len);
+            if w >= hi {
+                w = lo;
+            }
+            (w, true)
+        }
+        (true, Boundary::Wall, _) => {
+            *vel = -*vel;
+            ((2.0 * lo - x).min(hi), true)
+        }
+        (false, _, Boundary::Wall) => {
+            if x == hi {
+                return (x, true);
+            }
+            *vel = -*vel;
+            ((2.0 * hi - x).max(lo), true)
+        }
+        _ => (x, false),
+    }
+}
+
+/// Places `per_cell` particles per cell on an `n × n` sub-lattice (with the
+/// scenario's jitter), with mass `ρ ΔV / per_cell` and the problem's state.
+/// Returns the particles and their initial volumes.
+fn load_particles(
+    scn: &Scenario,
+    grid: &Grid,
+    problem: &dyn ProblemRuntime,
+) -> Result<(Particles, Vec<f64>), ScenarioError> {
+    let per_axis = (scn.particles.per_cell as f64).sqrt().round() as usize;
+    let vol = grid.cell_area() / scn.particles.per_cell as f64;
+    let (hx, hy) = (grid.x.d / per_axis as f64, grid.y.d / per_axis as f64);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(scn.particles.seed);
+    let jitter = scn.particles.jitter;
+    let gamma = scn.eos.gamma;
+    let mut particles = Particles::default();
+    let mut v0 = Vec::new();
+    for j in 0..grid.y.n {
+        for b in 0..per_axis {
+            for i in 0..grid.x.n {
+                for a in 0..per_axis {
+                    let mut x = grid.x.lo + i as f64 * grid.x.d + (a as f64 + 0.5) * hx;
+                    let mut y = grid.y.lo + j as f64 * grid.y.d + (b as f64 + 0.5) * hy;
+                    if jitter > 0.0 {
+                        x += jitter * hx * (rng.gen::<f64>() - 0.5);
+                        y += jitter * hy * (rng.gen::<f64>() - 0.5);
+                    }
+                    let st = problem.initial_state(x, y);
+                    let bad = |q: &str, v: f64| {
+                        ScenarioError::invalid(
+                            "problem",
+                            format!("gives {q} = {v} at ({x:.4}, {y:.4})"),
+                            "check the problem's parameters: density must be ≥ 0 (0 is vacuum), pressure > 0 where there is gas, all finite",
+                        )
+                    };
+                    if !(st.rho.is_finite() && st.rho >= 0.0) {
+                        return Err(bad("density", st.rho));
+                    }
+                    if st.rho == 0.0 {
+                        continue;
+                    }
+                    if !(st.p.is_finite() && st.p > 0.0) {
+                        return Err(bad("pressure", st.p));
+                    }
+                    if !(st.u.is_finite() && st.v.is_finite()) {
+                        return Err(bad("velocity", st.u.hypot(st.v)));
+                    }
+                    particles.push(
+                        x,
+                        y,
+                        st.u,
+                        st.v,
+                        st.rho * vol,
+                        st.p / ((gamma - 1.0) * st.rho),
+                    );
+                    v0.push(vol);
+                }
+            }
+        }
+    }
+    if particles.is_empty() {
+        return Err(ScenarioError::invalid(
+            "problem",
+            "places no particle (vacuum everywhere)",
+            "give the problem a positive density somewhere",
+        ));
+    }
+    Ok((particles, v0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boundaries_wrap_reflect_and_remove() {
+        let mut v = 1.0;
+        assert_eq!(
+            apply_boundary(
+                1.25,
+                &mut v,
+                0.0,
+                1.0,
+                Boundary::Periodic,
+                Boundary::Periodic
+            ),
+            (0.25, true)
+        );
+        let (x, keep) = apply_boundary(1.25, &mut v, 0.0, 1.0, Boundary::Wall, Boundary::Wall);
+        assert!((x - 0.75).abs() < 1e-15 && keep && v == -1.0);
+        let (x, keep) = apply_boundary(-0.25, &mut v, 0.0, 1.0, Boundary::Wall, Boundary::Wall);
+        assert!((x - 0.25).abs() < 1e-15 && keep && v == 1.0);
+        assert!(!apply_boundary(-0.1, &mut v, 0.0, 1.0, Boundary::Outflow, Boundary::Wall).1);
+        assert!(apply_boundary(-0.1, &mut v, 0.0, 1.0, Boundary::Wall, Boundary::Outflow).1);
+        assert!(!apply_boundary(1.1, &mut v, 0.0, 1.0, Boundary::Wall, Boundary::Outflow).1);
+    }
+}
