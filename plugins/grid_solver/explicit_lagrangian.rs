@@ -2,15 +2,22 @@
 //! FLIP), energy-consistent, with a compression-only artificial viscosity.
 //!
 //! Velocity lives on nodes, density and pressure in cells. With `P = p + q`
-//! and `V_c` the gas volume of a cell (the projected particle volume when a
-//! volume update runs, else the cell area ΔV), the node force is
-//! `F_n = −w_n (G (P V))_n`, `G` the four-cell gradient, and the cell work is
-//! `ΔE_c = −Δt V_c P_c (D ū)_c` with `D = −Gᵀ/ΔV` the four-node divergence of
-//! the time-centred velocity `ū = (uⁿ + u^L)/2`. Because `D` is the negative
-//! adjoint of `G` (boundary nodes weighted by their volume fraction `w_n`),
-//! the grid's kinetic-energy change equals minus its internal-energy change
-//! to round-off. Weighting by `V_c` makes a partly empty cell (a free surface,
-//! a near-vacuum) push and work only with the gas it holds.
+//! the node force is `F_n = −w_n ΔV (G P)_n`, `G` the four-cell gradient, and
+//! the cell work is `ΔE_c = −Δt ΔV P_c (D ū)_c` with `D = −Gᵀ` the four-node
+//! divergence of the time-centred velocity `ū = (uⁿ + u^L)/2`. Because `D` is
+//! the negative adjoint of `G` (boundary nodes weighted by their volume
+//! fraction `w_n`), the grid's kinetic-energy change equals minus its
+//! internal-energy change to round-off.
+//!
+//! Option `work_volume`: `cell_area` (default) uses ΔV as above;
+//! `projected` uses the projected gas volume `V_c = Σ V_p W` of a volume
+//! update instead, `F_n = −w_n (G (P V))_n`, `ΔE_c = −Δt V_c P_c (D ū)_c`
+//! (still exactly adjoint), so a partly empty cell (a free surface, a
+//! near-vacuum, a blast's evacuated centre) pushes and works only with the
+//! gas it holds. The price: `V_c` fluctuates with the particle positions even
+//! where `p` is uniform, which brings the ringing back in a uniform drift
+//! (density noise 1e-3 instead of round-off). Measured trade-offs are in
+//! docs/findings.md.
 //!
 //! Viscosity: `q = ρ (c₂ L² (∇·u)² − c₁ c_s L ∇·u)` where `∇·u < 0`, else 0,
 //! `L = min(Δx, Δy)`.
@@ -30,6 +37,21 @@ pub struct ExplicitLagrangian {
     /// Artificial viscosity coefficients.
     #[serde(default)]
     pub viscosity: Viscosity,
+    /// Which volume weights the pressure force and work.
+    #[serde(default)]
+    pub work_volume: WorkVolume,
+}
+
+/// The volume that weights the pressure force and the `p dV` work of a cell.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WorkVolume {
+    /// The cell area ΔV (default; keeps a uniform drift free of noise).
+    #[default]
+    CellArea,
+    /// The projected particle volume `Σ V_p W` (needs a volume update;
+    /// robust at free surfaces and near vacuum).
+    Projected,
 }
 
 /// Coefficients of the compression-only artificial viscosity.
@@ -69,6 +91,7 @@ impl GridSolver for ExplicitLagrangian {
         }
         Ok(Box::new(ExplicitRuntime {
             visc: v,
+            work_volume: self.work_volume,
             gamma: ctx.gamma,
             ptot: ctx.grid.field(Stagger::Cell),
             div: ctx.grid.field(Stagger::Cell),
@@ -80,12 +103,13 @@ register_plugin!(
     GridSolver,
     "explicit_lagrangian",
     "explicit, energy-consistent Lagrangian phase on the staggered grid with compression-only viscosity",
-    r#"{"type": "explicit_lagrangian", "viscosity": {"linear": 0.2, "quadratic": 1.0}}"#
+    r#"{"type": "explicit_lagrangian", "viscosity": {"linear": 0.2, "quadratic": 1.0}, "work_volume": "cell_area"}"#
 );
 
 #[derive(Debug)]
 struct ExplicitRuntime {
     visc: Viscosity,
+    work_volume: WorkVolume,
     gamma: f64,
     /// `p + q` per cell.
     ptot: Vec<f64>,
@@ -193,6 +217,7 @@ impl GridSolverRuntime for ExplicitRuntime {
         let area = grid.cell_area();
         let visc = self.visc;
         let gamma = self.gamma;
+        let work_volume = self.work_volume;
         let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
 
         // Viscous pressure from the divergence of uⁿ (computed by stable_dt).
@@ -210,9 +235,10 @@ impl GridSolverRuntime for ExplicitRuntime {
                         let cs = (gamma * s.p[k].max(0.0) / rho).sqrt();
                         q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
                     }
-                    // (p + q) times the cell's gas volume: the projected volume
-                    // with a volume update, the cell area without.
-                    let vol = s.cell_volume.as_ref().map_or(area, |v| v[k]);
+                    let vol = match (work_volume, s.cell_volume.as_ref()) {
+                        (WorkVolume::Projected, Some(v)) => v[k],
+                        _ => area,
+                    };
                     *pt = (s.p[k] + q) * vol;
                 }
             });
@@ -294,7 +320,10 @@ impl GridSolverRuntime for ExplicitRuntime {
                         * (divergence(u, v, nxn, i, j, hx, hy)
                             + divergence(ul, vl, nxn, i, j, hx, hy));
                     dv[i] = d;
-                    let vol = cell_volume.map_or(area, |v| v[k]);
+                    let vol = match (work_volume, cell_volume) {
+                        (WorkVolume::Projected, Some(v)) => v[k],
+                        _ => area,
+                    };
                     wp[i] = -dt * vol * p[k] * d;
                     wq[i] = -dt * (ptot[k] - vol * p[k]) * d;
                 }

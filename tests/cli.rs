@@ -1,0 +1,414 @@
+//! Contract: the `flipmhd` binary lists its plugins (text and JSON), accepts every shipped scenario with `check`, and a small `run` writes a complete, consistent output directory (summary, history, VTK series, PNGs) with no temporary leftovers and no progress-bar noise when stderr is not a terminal.
+
+use std::collections::BTreeSet;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use tempfile::TempDir;
+
+const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+
+fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn sod_path() -> PathBuf {
+    repo().join("scenarios").join("sod.json")
+}
+
+/// Runs the binary with `args` inside `cwd`.
+fn flipmhd(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_flipmhd"))
+        .current_dir(cwd)
+        .args(args)
+        .output()
+        .expect("start the flipmhd binary")
+}
+
+fn assert_ok(out: &Output, what: &str) -> (String, String) {
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(
+        out.status.success(),
+        "{what} failed with {:?}\nstdout:\n{stdout}\nstderr:\n{stderr}",
+        out.status
+    );
+    assert!(!stderr.contains("panicked"), "{what} panicked:\n{stderr}");
+    (stdout, stderr)
+}
+
+/// The families and names every build must provide.
+const REQUIRED: &[(&str, &[&str])] = &[
+    ("kernel", &["bspline"]),
+    ("grid_solver", &["explicit_lagrangian"]),
+    ("volume", &["none", "deformation_gradient", "trace_only"]),
+    ("magnetic", &["none"]),
+    (
+        "problem",
+        &["shock_tube", "kelvin_helmholtz", "blast", "uniform_drift"],
+    ),
+];
+
+/// Parses the text listing: a `family:` line, then indented `name summary`
+/// lines and `example:` lines. Returns (family, name) pairs.
+fn parse_plugin_text(text: &str) -> BTreeSet<(String, String)> {
+    let mut set = BTreeSet::new();
+    let mut family: Option<String> = None;
+    for line in text.lines() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        if !line.starts_with(' ') {
+            let f = line.trim_end().strip_suffix(':').unwrap_or_else(|| {
+                panic!("family line should end with `:`: {line:?}");
+            });
+            family = Some(f.to_string());
+            continue;
+        }
+        let first = line.split_whitespace().next().unwrap_or("");
+        if first == "example:" {
+            continue;
+        }
+        let f = family
+            .clone()
+            .unwrap_or_else(|| panic!("plugin line before any family: {line:?}"));
+        set.insert((f, first.to_string()));
+    }
+    set
+}
+
+#[test]
+fn plugins_lists_every_family_and_required_name() {
+    let tmp = TempDir::new().unwrap();
+    let (stdout, _) = assert_ok(&flipmhd(tmp.path(), &["plugins"]), "plugins");
+    let listed = parse_plugin_text(&stdout);
+    for (family, names) in REQUIRED {
+        for name in *names {
+            assert!(
+                listed.contains(&(family.to_string(), name.to_string())),
+                "`plugins` should list {family} `{name}`; it lists {listed:?}"
+            );
+        }
+    }
+    // Every plugin line has an example line after it.
+    assert_eq!(
+        stdout.matches("example:").count(),
+        listed.len(),
+        "one example per plugin:\n{stdout}"
+    );
+}
+
+#[test]
+fn plugins_json_is_an_array_of_complete_entries() {
+    let tmp = TempDir::new().unwrap();
+    let (stdout, _) = assert_ok(
+        &flipmhd(tmp.path(), &["plugins", "--json"]),
+        "plugins --json",
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&stdout).expect("`plugins --json` prints valid JSON");
+    let list = v.as_array().expect("`plugins --json` prints an array");
+    assert!(!list.is_empty());
+    let mut seen = BTreeSet::new();
+    for entry in list {
+        let family = entry["family"].as_str().expect("family is a string");
+        let name = entry["name"].as_str().expect("name is a string");
+        let summary = entry["summary"].as_str().expect("summary is a string");
+        assert!(!summary.trim().is_empty(), "{family}/{name}: empty summary");
+        let example = &entry["example"];
+        assert!(
+            example.is_object(),
+            "{family}/{name}: example should be a JSON object, got {example}"
+        );
+        assert_eq!(
+            example["type"].as_str(),
+            Some(name),
+            "{family}/{name}: the example's type should be the plugin's name"
+        );
+        assert!(
+            seen.insert((family.to_string(), name.to_string())),
+            "{family}/{name} listed twice"
+        );
+    }
+    for (family, names) in REQUIRED {
+        for name in *names {
+            assert!(
+                seen.contains(&(family.to_string(), name.to_string())),
+                "`plugins --json` should list {family} `{name}`"
+            );
+        }
+    }
+    // The text and JSON listings agree.
+    let (text, _) = assert_ok(&flipmhd(tmp.path(), &["plugins"]), "plugins");
+    assert_eq!(parse_plugin_text(&text), seen);
+}
+
+#[test]
+fn check_accepts_every_shipped_scenario() {
+    let tmp = TempDir::new().unwrap();
+    let mut files: Vec<PathBuf> = fs::read_dir(repo().join("scenarios"))
+        .expect("read scenarios/")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    assert!(
+        files.iter().any(|p| p.ends_with("sod.json")),
+        "scenarios/ should ship sod.json: {files:?}"
+    );
+    for f in &files {
+        let what = format!("check {}", f.display());
+        let (stdout, _) = assert_ok(&flipmhd(tmp.path(), &["check", f.to_str().unwrap()]), &what);
+        assert!(stdout.contains("valid"), "{what}: stdout:\n{stdout}");
+    }
+    assert!(
+        !tmp.path().join("runs").exists(),
+        "check must not create output"
+    );
+}
+
+/// Runs the sod scenario small into `dir` and returns (stdout, stderr).
+fn run_small_sod(cwd: &Path, dir: &Path) -> (String, String) {
+    let sod = sod_path();
+    let out = flipmhd(
+        cwd,
+        &[
+            "run",
+            sod.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--set",
+            "grid.nx=32",
+            "--set",
+            "time.t_end=0.02",
+        ],
+    );
+    assert_ok(&out, "run sod")
+}
+
+fn names_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = fs::read_dir(dir)
+        .expect("read output directory")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+fn get<'a>(v: &'a serde_json::Value, path: &str) -> &'a serde_json::Value {
+    let mut node = v;
+    for part in path.split('.') {
+        node = node
+            .get(part)
+            .unwrap_or_else(|| panic!("summary.json lacks `{path}`:\n{v:#}"));
+    }
+    node
+}
+
+fn number(v: &serde_json::Value, path: &str) -> f64 {
+    let x = get(v, path)
+        .as_f64()
+        .unwrap_or_else(|| panic!("summary.json `{path}` is not a number"));
+    assert!(x.is_finite(), "summary.json `{path}` = {x}");
+    x
+}
+
+#[test]
+fn run_writes_a_complete_output_directory() {
+    let tmp = TempDir::new().unwrap();
+    let dir = tmp.path().join("sod_out");
+    run_small_sod(tmp.path(), &dir);
+    let names = names_in(&dir);
+
+    // summary.json with the documented keys.
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap())
+            .expect("summary.json is JSON");
+    assert_eq!(get(&summary, "scenario").as_str(), Some("sod"));
+    assert_eq!(get(&summary, "status").as_str(), Some("completed"));
+    let steps = get(&summary, "steps")
+        .as_u64()
+        .expect("steps is an integer");
+    assert!(steps > 0, "the run took no step");
+    assert!((number(&summary, "t_end") - 0.02).abs() < 1e-12);
+    assert!(number(&summary, "wall_seconds") >= 0.0);
+    let particles = get(&summary, "particles").as_u64().expect("particles");
+    assert!(particles > 0);
+    get(&summary, "cells").as_u64().expect("cells");
+    assert!(number(&summary, "particle_steps_per_second") > 0.0);
+    for k in [
+        "conservation.mass_rel",
+        "conservation.energy_rel",
+        "conservation.momentum_abs",
+        "health.min_density",
+        "health.min_pressure",
+        "errors.density_l1",
+    ] {
+        number(&summary, k);
+    }
+    get(&summary, "health.floors_used")
+        .as_u64()
+        .expect("floors_used is an integer");
+    assert!(number(&summary, "health.min_density") > 0.0);
+    assert!(number(&summary, "health.min_pressure") > 0.0);
+    let overrides: Vec<&str> = get(&summary, "overrides")
+        .as_array()
+        .expect("overrides is an array")
+        .iter()
+        .map(|o| o.as_str().expect("override is a string"))
+        .collect();
+    assert!(
+        overrides.contains(&"grid.nx=32"),
+        "overrides: {overrides:?}"
+    );
+
+    // history.csv: header plus one row per step.
+    let history = fs::read_to_string(dir.join("history.csv")).unwrap();
+    let mut lines = history.lines();
+    let header = lines.next().expect("history.csv has a header");
+    assert!(header.starts_with("step,time,dt"), "header: {header}");
+    let columns = header.split(',').count();
+    let rows: Vec<&str> = lines.filter(|l| !l.is_empty()).collect();
+    assert_eq!(
+        rows.len() as u64,
+        steps,
+        "history.csv should have one data row per step"
+    );
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r.split(',').count(), columns, "row {k}: {r}");
+        let step: u64 = r.split(',').next().unwrap().parse().expect("step column");
+        assert_eq!(step, k as u64 + 1, "row {k} step number");
+    }
+
+    // VTK series and snapshots.
+    for pvd in ["fields.pvd", "particles.pvd"] {
+        let text = fs::read_to_string(dir.join(pvd)).unwrap_or_else(|_| panic!("{pvd}"));
+        assert!(text.contains("<VTKFile"), "{pvd}: {text}");
+        // Every file the collection names exists.
+        for piece in text.split("file=\"").skip(1) {
+            let name = piece.split('"').next().unwrap();
+            assert!(dir.join(name).is_file(), "{pvd} names missing file {name}");
+        }
+    }
+    let with = |prefix: &str, suffix: &str| -> Vec<&String> {
+        names
+            .iter()
+            .filter(|n| n.starts_with(prefix) && n.ends_with(suffix))
+            .collect()
+    };
+    let vti = with("fields_", ".vti");
+    let vtp = with("particles_", ".vtp");
+    let png = with("density_", ".png");
+    assert!(!vti.is_empty(), "no fields_*.vti in {names:?}");
+    assert!(!vtp.is_empty(), "no particles_*.vtp in {names:?}");
+    assert!(!png.is_empty(), "no density_*.png in {names:?}");
+    for f in vti.iter().chain(&vtp) {
+        let text = fs::read_to_string(dir.join(f)).unwrap();
+        assert!(
+            text.starts_with("<?xml") && text.contains("<VTKFile"),
+            "{f} is not VTK XML"
+        );
+        assert!(text.trim_end().ends_with("</VTKFile>"), "{f} is truncated");
+    }
+    for f in &png {
+        let bytes = fs::read(dir.join(f)).unwrap();
+        assert!(bytes.starts_with(PNG_SIGNATURE), "{f} is not a PNG");
+    }
+
+    // No temporary leftovers.
+    let leftovers: Vec<&String> = names
+        .iter()
+        .filter(|n| n.starts_with('.') || n.ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+    assert!(
+        !tmp.path().join("runs").exists(),
+        "--out was given: no default runs/ directory"
+    );
+}
+
+#[test]
+fn set_override_is_recorded_and_takes_effect() {
+    let tmp = TempDir::new().unwrap();
+    let dir = tmp.path().join("out");
+    run_small_sod(tmp.path(), &dir);
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let ny = {
+        let scn: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(sod_path()).unwrap()).unwrap();
+        scn["grid"]["ny"].as_u64().expect("sod grid.ny")
+    };
+    assert_eq!(ny, 4, "sod.json is a 4-cell strip in y");
+    assert_eq!(get(&summary, "cells").as_u64(), Some(32 * 4));
+    let overrides = get(&summary, "overrides").as_array().unwrap();
+    assert!(overrides.iter().any(|o| o == "grid.nx=32"));
+    assert!(overrides.iter().any(|o| o == "time.t_end=0.02"));
+    assert!((number(&summary, "t_end") - 0.02).abs() < 1e-12);
+    assert!((number(&summary, "time") - 0.02).abs() < 1e-9);
+    // The check subcommand reports the overridden grid too.
+    let (stdout, _) = assert_ok(
+        &flipmhd(
+            tmp.path(),
+            &["check", sod_path().to_str().unwrap(), "--set", "grid.nx=32"],
+        ),
+        "check --set grid.nx=32",
+    );
+    assert!(stdout.contains("32 × 4 cells"), "check stdout: {stdout}");
+}
+
+#[test]
+fn run_reports_throughput_without_progress_bar_noise() {
+    let tmp = TempDir::new().unwrap();
+    let dir = tmp.path().join("out");
+    let (stdout, stderr) = run_small_sod(tmp.path(), &dir);
+    assert!(
+        stdout.contains("particle-steps/s"),
+        "stdout should report particle-steps/s:\n{stdout}"
+    );
+    assert!(
+        stdout.contains(dir.to_str().unwrap()),
+        "stdout should say where the outputs are:\n{stdout}"
+    );
+    for (what, s) in [("stdout", &stdout), ("stderr", &stderr)] {
+        assert!(
+            !s.contains('\r'),
+            "{what} has a carriage return (progress bar) though it is not a terminal: {s:?}"
+        );
+        assert!(
+            !s.contains("\x1b["),
+            "{what} has ANSI escape sequences though it is not a terminal: {s:?}"
+        );
+    }
+}
+
+#[test]
+fn no_snapshots_writes_only_summary_and_history() {
+    let tmp = TempDir::new().unwrap();
+    let dir = tmp.path().join("out");
+    let sod = sod_path();
+    let out = flipmhd(
+        tmp.path(),
+        &[
+            "run",
+            sod.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--threads",
+            "1",
+            "--set",
+            "grid.nx=16",
+            "--set",
+            "time.t_end=0.01",
+            "--no-snapshots",
+        ],
+    );
+    assert_ok(&out, "run --no-snapshots");
+    assert_eq!(
+        names_in(&dir),
+        vec!["history.csv".to_string(), "summary.json".to_string()]
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(get(&summary, "threads").as_u64(), Some(1));
+}

@@ -1,0 +1,42 @@
+//! Shared helpers of the integration tests.
+#![allow(dead_code)]
+
+use flipmhd::run::{run, RunOptions, Summary};
+use flipmhd::scenario::{LoadedScenario, Scenario};
+use std::path::{Path, PathBuf};
+
+/// Path of a shipped scenario.
+pub fn scenario_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenarios")
+        .join(name)
+}
+
+/// Loads a shipped scenario with overrides.
+pub fn load(name: &str, overrides: &[&str]) -> LoadedScenario {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scenario::load(&scenario_path(name), &o).expect("scenario loads")
+}
+
+/// Runs a loaded scenario into a temporary directory (summary and history only).
+pub fn run_loaded(loaded: &LoadedScenario, threads: Option<usize>) -> Summary {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut opts = RunOptions::for_scenario(&loaded.scenario);
+    opts.out_dir = dir.path().to_path_buf();
+    opts.progress = false;
+    opts.snapshots = false;
+    opts.threads = threads;
+    run(loaded, &opts).expect("run completes")
+}
+
+/// Runs a shipped scenario with overrides.
+pub fn run_scenario(name: &str, overrides: &[&str]) -> Summary {
+    run_loaded(&load(name, overrides), None)
+}
+
+/// The named error measure of a summary.
+pub fn error(s: &Summary, key: &str) -> f64 {
+    *s.errors
+        .get(key)
+        .unwrap_or_else(|| panic!("summary has no error `{key}`: {:?}", s.errors))
+}
