@@ -14,6 +14,10 @@ const TINY: &[&str] = &[
     "--no-snapshots",
 ];
 
+/// Only `--no-snapshots`: for files that are already tiny and whose error
+/// position must not be disturbed by `--set`.
+const NO_SNAPSHOTS: &[&str] = &["--no-snapshots"];
+
 fn sod_path() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("scenarios")
@@ -106,10 +110,24 @@ fn assert_no_output(out_dir: &Path, what: &str) {
 }
 
 /// Runs `check` and `run` on `scenario` with `extra` arguments; both must
-/// fail with stderr mentioning every word of `words`. Returns both stderrs.
+/// fail with stderr mentioning every word of `words`. `run` also gets the
+/// [`TINY`] overrides, placed before `extra` so the bad value wins. Returns
+/// both stderrs.
 fn check_and_run_fail(
     tmp: &TempDir,
     scenario: &Path,
+    extra: &[&str],
+    words: &[&str],
+    what: &str,
+) -> [String; 2] {
+    check_and_run_fail_with(tmp, scenario, TINY, extra, words, what)
+}
+
+/// As [`check_and_run_fail`], with `run_first` given to `run` before `extra`.
+fn check_and_run_fail_with(
+    tmp: &TempDir,
+    scenario: &Path,
+    run_first: &[&str],
     extra: &[&str],
     words: &[&str],
     what: &str,
@@ -124,8 +142,8 @@ fn check_and_run_fail(
     let out_dir = tmp.path().join("out");
     let out_str = out_dir.to_str().expect("UTF-8 path");
     let mut args = vec!["run", scn, "--out", out_str];
+    args.extend_from_slice(run_first);
     args.extend_from_slice(extra);
-    args.extend_from_slice(TINY);
     let run = flipmhd(tmp.path(), &args);
     let e2 = assert_fails(&run, &format!("run {what}"));
     assert_mentions(&e2, &format!("run {what}"), words);
@@ -302,9 +320,11 @@ fn unknown_field_is_named_with_its_line() {
     let line = line_of(&text, "\"nz\"");
     let path = write_scenario(&tmp, "nz.json", &text);
     let position = format!("nz.json:{line}:");
-    check_and_run_fail(
+    // No `--set` for run: the file is already small (nx = 16).
+    check_and_run_fail_with(
         &tmp,
         &path,
+        NO_SNAPSHOTS,
         &[],
         &["unknown field", "`nz`", &position],
         "unknown field nz",
