@@ -11,7 +11,11 @@ use std::path::Path;
 
 fn density_at_end(n: usize, volume: &str) -> anyhow::Result<(Vec<f64>, f64)> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/kelvin_helmholtz.json");
-    let sets = vec![format!("grid.nx={n}"), format!("grid.ny={n}"), format!("volume.type={volume}")];
+    let sets = vec![
+        format!("grid.nx={n}"),
+        format!("grid.ny={n}"),
+        format!("volume.type={volume}"),
+    ];
     let loaded = Scenario::load(&path, &sets)?;
     let mut sim = Simulation::new(&loaded.scenario)?;
     let t_end = loaded.scenario.time.t_end;
@@ -20,11 +24,18 @@ fn density_at_end(n: usize, volume: &str) -> anyhow::Result<(Vec<f64>, f64)> {
         sim.step(t_end)?;
     }
     sim.refresh_grid()?;
-    Ok((sim.grid.interior(&sim.state.rho), start.elapsed().as_secs_f64()))
+    Ok((
+        sim.grid.interior(&sim.state.rho),
+        start.elapsed().as_secs_f64(),
+    ))
 }
 
 fn main() -> anyhow::Result<()> {
-    let n: usize = std::env::args().nth(1).map(|s| s.parse()).transpose()?.unwrap_or(128);
+    let n: usize = std::env::args()
+        .nth(1)
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(128);
     let (with, tw) = density_at_end(n, "deformation_gradient")?;
     let (without, to) = density_at_end(n, "none")?;
     eprintln!("{n}²: with volume evolution {tw:.1} s, without {to:.1} s");
@@ -33,7 +44,10 @@ fn main() -> anyhow::Result<()> {
         n,
         n,
         [0.0, 1.0, 0.0, 1.0],
-        &[("with volume evolution (deformation gradient)", &with), ("without (fixed volumes)", &without)],
+        &[
+            ("with volume evolution (deformation gradient)", &with),
+            ("without (fixed volumes)", &without),
+        ],
         "density",
         Some((0.9, 2.1)),
     )?;

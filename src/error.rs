@@ -6,12 +6,12 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum ScenarioError {
     /// The file could not be read.
-    #[error("cannot read scenario file `{path}`: {source}\n  fix: check the path and that the file is readable")]
+    #[error("cannot read scenario file `{path}`: {cause}\n  fix: check the path and that the file is readable")]
     Read {
         /// Path that was asked for.
         path: String,
-        /// Underlying I/O error.
-        source: std::io::Error,
+        /// Underlying I/O error (in the message, not chained, so it prints once).
+        cause: std::io::Error,
     },
     /// The text is not valid JSON, or does not match the scenario schema.
     #[error("{origin}:{line}:{column}: {message}")]
@@ -83,13 +83,13 @@ pub struct SimulationError {
 pub enum OutputError {
     /// File system trouble.
     #[error(
-        "cannot write `{path}`: {source}\n  fix: choose a writable output directory with --out DIR"
+        "cannot write `{path}`: {cause}\n  fix: choose a writable output directory with --out DIR"
     )]
     Io {
         /// The path.
         path: String,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A picture or VTK file could not be produced.
     #[error("cannot produce `{path}`: {reason}")]

@@ -164,9 +164,9 @@ fn history_csv(rows: &[HistoryRow]) -> String {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io {
+    move |cause| OutputError::Io {
         path: path.display().to_string(),
-        source,
+        cause,
     }
 }
 

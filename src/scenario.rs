@@ -207,6 +207,11 @@ impl Default for OutputSpec {
     }
 }
 
+/// Most cells a scenario may ask for (4096²).
+pub const MAX_CELLS: usize = 1 << 24;
+/// Most particles a scenario may ask for.
+pub const MAX_PARTICLES: usize = 1 << 27;
+
 /// The cell fields a picture can show.
 pub const PICTURE_FIELDS: &[&str] = &[
     "density",
@@ -228,9 +233,9 @@ pub struct LoadedScenario {
     pub json: serde_json::Value,
 }
 
-fn parse_error(origin: &str, e: serde_json::Error) -> ScenarioError {
+/// serde's message without serde_json's trailing " at line L column C", with a hint.
+fn message_of(e: &serde_json::Error) -> String {
     let mut message = e.to_string();
-    // serde_json appends " at line L column C"; keep the position in front only.
     if let Some(k) = message.rfind(" at line ") {
         message.truncate(k);
     }
@@ -243,11 +248,15 @@ fn parse_error(origin: &str, e: serde_json::Error) -> ScenarioError {
     } else if message.contains("missing field") {
         message.push_str("\n  fix: add the field (see the shipped scenarios in scenarios/)");
     }
+    message
+}
+
+fn parse_error(origin: &str, e: serde_json::Error) -> ScenarioError {
     ScenarioError::Parse {
         origin: origin.to_string(),
         line: e.line(),
         column: e.column(),
-        message,
+        message: message_of(&e),
     }
 }
 
@@ -307,9 +316,9 @@ pub fn apply_override(json: &mut serde_json::Value, spec: &str) -> Result<(), Sc
 impl Scenario {
     /// Reads, overrides and validates a scenario file.
     pub fn load(path: &Path, overrides: &[String]) -> Result<LoadedScenario, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+        let text = std::fs::read_to_string(path).map_err(|cause| ScenarioError::Read {
             path: path.display().to_string(),
-            source,
+            cause,
         })?;
         Self::from_text(&text, &path.display().to_string(), overrides)
     }
@@ -330,8 +339,24 @@ impl Scenario {
                 apply_override(&mut json, o)?;
             }
             let merged = serde_json::to_string_pretty(&json).expect("JSON value serialises");
-            serde_json::from_str::<Scenario>(&merged)
-                .map_err(|e| parse_error(&format!("{origin} (with --set overrides applied)"), e))?
+            match serde_json::from_str::<Scenario>(&merged) {
+                Ok(s) => s,
+                Err(merged_err) => {
+                    // When the file alone fails the same way, the fault is in
+                    // the file: report it at the file's own line and column.
+                    // Otherwise the overrides caused it; there is no file
+                    // position to give.
+                    return Err(match serde_json::from_str::<Scenario>(text) {
+                        Err(e) if message_of(&e) == message_of(&merged_err) => {
+                            parse_error(origin, e)
+                        }
+                        _ => ScenarioError::Override {
+                            spec: overrides.join(" "),
+                            reason: message_of(&merged_err),
+                        },
+                    });
+                }
+            }
         };
         scenario.validate()?;
         Ok(LoadedScenario {
@@ -373,6 +398,17 @@ impl Scenario {
                 ));
             }
         }
+        let cells = self.grid.nx * self.grid.ny;
+        if cells > MAX_CELLS {
+            return Err(ScenarioError::invalid(
+                "grid",
+                format!(
+                    "has {} × {} = {cells} cells, more than this build allows ({MAX_CELLS}, about 3 GB of grid fields)",
+                    self.grid.nx, self.grid.ny
+                ),
+                "use fewer cells",
+            ));
+        }
         let b = &self.boundaries;
         for (axis, lo, hi) in [("x", b.left, b.right), ("y", b.bottom, b.top)] {
             if (lo == Boundary::Periodic) != (hi == Boundary::Periodic) {
@@ -392,6 +428,16 @@ impl Scenario {
                     "is {ppc}: needs a square number from 1 to 256 (an n × n lattice per cell)"
                 ),
                 "use 1, 4, 9, 16, …",
+            ));
+        }
+        if cells * ppc > MAX_PARTICLES {
+            return Err(ScenarioError::invalid(
+                "particles.per_cell",
+                format!(
+                    "gives {cells} cells × {ppc} = {} particles, more than this build allows ({MAX_PARTICLES}, about 14 GB)",
+                    cells * ppc
+                ),
+                "use fewer cells or fewer particles per cell",
             ));
         }
         let jitter = self.particles.jitter;

@@ -20,6 +20,7 @@ use crate::scenario::{EnergyShare, Scenario};
 use crate::state::{derive_primitives, FloorCounts, Floors, GridState};
 use crate::transfer::{DepositWorkspace, Source, Transfers};
 use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// Seconds spent in each phase of the cycle.
@@ -448,33 +449,34 @@ impl Simulation {
             &[&sc.work, &sc.visc],
             &mut [&mut sc.de, &mut sc.dq],
         );
-        if self.energy_share == EnergyShare::Adiabatic {
-            for k in 0..n {
-                sc.de[k] *= p.e[k];
-            }
-        }
-        for k in 0..n {
-            sc.de[k] += sc.dq[k];
-        }
         let a = self.pic_fraction;
-        for k in 0..n {
-            p.u[k] = (1.0 - a) * (p.u[k] + sc.du[k]) + a * sc.ul[k];
-            p.v[k] = (1.0 - a) * (p.v[k] + sc.dv[k]) + a * sc.vl[k];
-            p.e[k] += sc.de[k];
-        }
-        let e_floor = self.floors.and_then(|f| f.specific_energy);
-        let mut bad = None;
-        for k in 0..n {
-            let e = p.e[k];
-            if e > 0.0 && e.is_finite() && p.u[k].is_finite() && p.v[k].is_finite() {
-                continue;
-            }
-            match e_floor {
-                Some(f) if e.is_finite() && p.u[k].is_finite() && p.v[k].is_finite() => {
+        let adiabatic = self.energy_share == EnergyShare::Adiabatic;
+        let (ul, vl, du, dv, de, dq) = (&sc.ul, &sc.vl, &sc.du, &sc.dv, &sc.de, &sc.dq);
+        p.u.par_iter_mut()
+            .zip(p.v.par_iter_mut())
+            .zip(p.e.par_iter_mut())
+            .enumerate()
+            .for_each(|(k, ((u, v), e))| {
+                *u = (1.0 - a) * (*u + du[k]) + a * ul[k];
+                *v = (1.0 - a) * (*v + dv[k]) + a * vl[k];
+                *e += if adiabatic { de[k] * *e } else { de[k] } + dq[k];
+            });
+        let healthy = |p: &Particles, k: usize| {
+            p.e[k] > 0.0 && p.e[k].is_finite() && p.u[k].is_finite() && p.v[k].is_finite()
+        };
+        let mut bad = (0..n).into_par_iter().find_first(|&k| !healthy(p, k));
+        if let (Some(_), Some(f)) = (bad, self.floors.and_then(|f| f.specific_energy)) {
+            // The scenario asked for an energy floor: apply it (counted) to
+            // every finite particle below it; anything non-finite still fails.
+            bad = None;
+            for k in 0..n {
+                if healthy(p, k) {
+                    continue;
+                }
+                if p.e[k].is_finite() && p.u[k].is_finite() && p.v[k].is_finite() {
                     p.e[k] = f;
                     self.floor_counts.specific_energy += 1;
-                }
-                _ => {
+                } else {
                     bad = Some(k);
                     break;
                 }
@@ -507,19 +509,23 @@ impl Simulation {
         let (ax, ay) = (&self.grid.x, &self.grid.y);
         sc.keep.clear();
         sc.keep.resize(n, true);
-        let mut removed = 0usize;
-        for k in 0..n {
-            let x = p.x[k] + dt * sc.ul[k];
-            let y = p.y[k] + dt * sc.vl[k];
-            let (x, keep_x) = apply_boundary(x, &mut p.u[k], ax.lo, ax.hi(), ax.lower, ax.upper);
-            let (y, keep_y) = apply_boundary(y, &mut p.v[k], ay.lo, ay.hi(), ay.lower, ay.upper);
-            p.x[k] = x;
-            p.y[k] = y;
-            if !(keep_x && keep_y) {
-                sc.keep[k] = false;
-                removed += 1;
-            }
-        }
+        let removed: usize =
+            p.x.par_iter_mut()
+                .zip(p.y.par_iter_mut())
+                .zip(p.u.par_iter_mut().zip(p.v.par_iter_mut()))
+                .zip(sc.keep.par_iter_mut())
+                .enumerate()
+                .map(|(k, (((x, y), (u, v)), keep))| {
+                    let (nx, keep_x) =
+                        apply_boundary(*x + dt * sc.ul[k], u, ax.lo, ax.hi(), ax.lower, ax.upper);
+                    let (ny, keep_y) =
+                        apply_boundary(*y + dt * sc.vl[k], v, ay.lo, ay.hi(), ay.lower, ay.upper);
+                    *x = nx;
+                    *y = ny;
+                    *keep = keep_x && keep_y;
+                    usize::from(!*keep)
+                })
+                .sum();
         if removed > 0 {
             for k in 0..n {
                 if !sc.keep[k] {

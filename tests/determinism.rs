@@ -7,9 +7,18 @@ fn evolve(threads: usize) -> Vec<Vec<u64>> {
     // 64² cells × 9 particles = 36 864 particles: several deposit chunks.
     let loaded = common::load(
         "kelvin_helmholtz.json",
-        &["grid.nx=64", "grid.ny=64", "particles.per_cell=9", "time.t_end=0.5", "problem.fit_window=[0.1,0.5]"],
+        &[
+            "grid.nx=64",
+            "grid.ny=64",
+            "particles.per_cell=9",
+            "time.t_end=0.5",
+            "problem.fit_window=[0.1,0.5]",
+        ],
     );
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
         let mut sim = Simulation::new(&loaded.scenario).unwrap();
         for _ in 0..25 {
@@ -42,5 +51,8 @@ fn summaries_agree_across_thread_counts() {
     for (k, v) in &a.errors {
         assert_eq!(v.to_bits(), b.errors[k].to_bits(), "{k}");
     }
-    assert_eq!(a.conservation.energy_rel.to_bits(), b.conservation.energy_rel.to_bits());
+    assert_eq!(
+        a.conservation.energy_rel.to_bits(),
+        b.conservation.energy_rel.to_bits()
+    );
 }

@@ -8,10 +8,13 @@ fn every_example_round_trips_its_type() {
     let all = registered();
     assert!(!all.is_empty());
     for p in &all {
-        let v = p
-            .family
-            .round_trip(p.example)
-            .unwrap_or_else(|e| panic!("{} {}: example does not deserialise: {e}", p.family.key(), p.name));
+        let v = p.family.round_trip(p.example).unwrap_or_else(|e| {
+            panic!(
+                "{} {}: example does not deserialise: {e}",
+                p.family.key(),
+                p.name
+            )
+        });
         assert_eq!(v["type"], p.name, "{} example round-trips to {v}", p.name);
         assert!(!p.summary.is_empty());
     }
@@ -43,6 +46,8 @@ fn expected_implementations_are_registered() {
 
 #[test]
 fn unknown_type_lists_the_known_ones() {
-    let err = Family::Kernel.round_trip(r#"{"type": "bsplin", "order": 2}"#).unwrap_err();
+    let err = Family::Kernel
+        .round_trip(r#"{"type": "bsplin", "order": 2}"#)
+        .unwrap_err();
     assert!(err.to_string().contains("bspline"), "{err}");
 }

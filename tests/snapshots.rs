@@ -11,7 +11,9 @@ fn round(v: &serde_json::Value) -> serde_json::Value {
             let r: f64 = format!("{x:.4e}").parse().unwrap();
             serde_json::json!(r)
         }
-        serde_json::Value::Object(m) => serde_json::Value::Object(m.iter().map(|(k, v)| (k.clone(), round(v))).collect()),
+        serde_json::Value::Object(m) => {
+            serde_json::Value::Object(m.iter().map(|(k, v)| (k.clone(), round(v))).collect())
+        }
         serde_json::Value::Array(a) => serde_json::Value::Array(a.iter().map(round).collect()),
         other => other.clone(),
     }
@@ -21,7 +23,14 @@ fn snapshot(name: &str, overrides: &[&str]) {
     let s = common::run_scenario(&format!("{name}.json"), overrides);
     let mut v = serde_json::to_value(&s).unwrap();
     let m = v.as_object_mut().unwrap();
-    for timing in ["wall_seconds", "step_seconds", "particle_steps_per_second", "cell_steps_per_second", "phases", "threads"] {
+    for timing in [
+        "wall_seconds",
+        "step_seconds",
+        "particle_steps_per_second",
+        "cell_steps_per_second",
+        "phases",
+        "threads",
+    ] {
         m.remove(timing);
     }
     insta::with_settings!({snapshot_path => "../snapshots", prepend_module_to_snapshot => false}, {
@@ -41,15 +50,24 @@ fn einfeldt() {
 
 #[test]
 fn kelvin_helmholtz() {
-    snapshot("kelvin_helmholtz", &["grid.nx=32", "grid.ny=32", "time.t_end=0.8"]);
+    snapshot(
+        "kelvin_helmholtz",
+        &["grid.nx=32", "grid.ny=32", "time.t_end=0.8"],
+    );
 }
 
 #[test]
 fn blast_hydro() {
-    snapshot("blast_hydro", &["grid.nx=32", "grid.ny=32", "time.t_end=0.05"]);
+    snapshot(
+        "blast_hydro",
+        &["grid.nx=32", "grid.ny=32", "time.t_end=0.05"],
+    );
 }
 
 #[test]
 fn uniform_drift() {
-    snapshot("uniform_drift", &["grid.nx=16", "grid.ny=16", "time.t_end=0.5"]);
+    snapshot(
+        "uniform_drift",
+        &["grid.nx=16", "grid.ny=16", "time.t_end=0.5"],
+    );
 }

@@ -3,7 +3,9 @@
 //! that names it, with no edit to `src/` or `plugins/`.
 
 use flipmhd::error::ScenarioError;
-use flipmhd::plugin::{BuildContext, Family, FluidState, Kernel, Observation, Problem, ProblemRuntime};
+use flipmhd::plugin::{
+    BuildContext, Family, FluidState, Kernel, Observation, Problem, ProblemRuntime,
+};
 use flipmhd::register_plugin;
 use flipmhd::scenario::Scenario;
 use flipmhd::transfer::{Spline1D, SplineTransfers, Transfers};
@@ -32,8 +34,17 @@ struct StepRuntime {
 
 impl ProblemRuntime for StepRuntime {
     fn initial_state(&self, x: f64, _y: f64) -> FluidState {
-        let p = if (x - 0.5).abs() < 0.25 { self.ratio } else { 1.0 };
-        FluidState { rho: 1.0, u: 0.0, v: 0.0, p }
+        let p = if (x - 0.5).abs() < 0.25 {
+            self.ratio
+        } else {
+            1.0
+        };
+        FluidState {
+            rho: 1.0,
+            u: 0.0,
+            v: 0.0,
+            p,
+        }
     }
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
         let p = obs.particles;
@@ -77,7 +88,12 @@ impl Kernel for UserTent {
     }
 }
 
-register_plugin!(Kernel, "user_tent", "linear hat written by a user", r#"{"type": "user_tent"}"#);
+register_plugin!(
+    Kernel,
+    "user_tent",
+    "linear hat written by a user",
+    r#"{"type": "user_tent"}"#
+);
 
 const SCENARIO: &str = r#"{
   "name": "user_plugins",
@@ -94,10 +110,14 @@ const SCENARIO: &str = r#"{
 
 #[test]
 fn user_plugins_are_registered_and_run() {
-    let names: Vec<_> = flipmhd::plugin::registered().iter().map(|p| (p.family, p.name)).collect();
+    let names: Vec<_> = flipmhd::plugin::registered()
+        .iter()
+        .map(|p| (p.family, p.name))
+        .collect();
     assert!(names.contains(&(Family::Problem, "user_pressure_step")));
     assert!(names.contains(&(Family::Kernel, "user_tent")));
-    let loaded = Scenario::from_text(SCENARIO, "user.json", &[]).expect("scenario with user plugins loads");
+    let loaded =
+        Scenario::from_text(SCENARIO, "user.json", &[]).expect("scenario with user plugins loads");
     let dir = tempfile::tempdir().unwrap();
     let mut opts = flipmhd::run::RunOptions::for_scenario(&loaded.scenario);
     opts.out_dir = dir.path().to_path_buf();

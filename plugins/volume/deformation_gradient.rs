@@ -1,6 +1,8 @@
 //! MPM-style volume evolution (the seed paper's equation 2):
 //! `∇u_p = Σ_g u_g ⊗ ∇W_pg`, `J_p ← (I + Δt ∇u_p) J_p`,
-//! `V_p = V_p⁰ |det J_p|`; the grid density is normalised by the projected
+//! `V_p = V_p⁰ |det J_p|` (det J carried as the product of the step factors
+//! `det(I + Δt ∇u_p)`, which stays accurate when J itself stretches
+//! exponentially in a mixing layer); the grid density is normalised by the projected
 //! volume, `ρ_g = Σ m_p W / Σ V_p W`.
 //!
 //! The grid velocity in `∇u_p` is an option. The paper uses the end-of-step
@@ -58,7 +60,9 @@ impl VolumeUpdate for DeformationGradient {
             particles.add_column("J_yx", 0.0),
             particles.add_column("J_yy", 1.0),
         ];
+        let det = particles.add_column("J_det", 1.0);
         Ok(Some(Box::new(DeformationRuntime {
+            det,
             velocity: self.velocity,
             centred: [Vec::new(), Vec::new()],
             v0,
@@ -78,6 +82,8 @@ register_plugin!(
 
 #[derive(Debug)]
 struct DeformationRuntime {
+    /// `det J`, accumulated as the product of the step factors `det(I + Δt ∇u)`.
+    det: Column,
     velocity: GradientVelocity,
     /// Time-centred node velocity (x, y).
     centred: [Vec<f64>; 2],
@@ -142,16 +148,19 @@ impl VolumeRuntime for DeformationRuntime {
         self.velocity_gradient(ctx, particles);
         let dt = ctx.dt;
         let [a, b, c, d] = self.j;
-        let (_, [jxx, jxy, jyx, jyy, vol, v0]) =
-            particles.split_columns_mut([a, b, c, d, self.vol, self.v0]);
+        let (_, [jxx, jxy, jyx, jyy, jdet, vol, v0]) =
+            particles.split_columns_mut([a, b, c, d, self.det, self.vol, self.v0]);
         let [gxx, gxy, gyx, gyy] = &self.grad;
         let bad = jxx
             .par_iter_mut()
             .zip(jxy.par_iter_mut())
             .zip(jyx.par_iter_mut().zip(jyy.par_iter_mut()))
-            .zip(vol.par_iter_mut().zip(v0.par_iter()))
+            .zip(
+                jdet.par_iter_mut()
+                    .zip(vol.par_iter_mut().zip(v0.par_iter())),
+            )
             .enumerate()
-            .map(|(k, (((jxx, jxy), (jyx, jyy)), (vol, v0)))| {
+            .map(|(k, (((jxx, jxy), (jyx, jyy)), (jdet, (vol, v0))))| {
                 let l = Matrix2::new(
                     1.0 + dt * gxx[k],
                     dt * gxy[k],
@@ -163,12 +172,16 @@ impl VolumeRuntime for DeformationRuntime {
                 *jxy = jm[(0, 1)];
                 *jyx = jm[(1, 0)];
                 *jyy = jm[(1, 1)];
-                let det = jm.determinant();
-                *vol = *v0 * det.abs();
-                if det > 0.0 && det.is_finite() {
+                // The determinant is carried as a product of step factors: in
+                // a mixing layer J stretches exponentially and det computed
+                // from its entries loses every digit to cancellation.
+                let step = l.determinant();
+                *jdet *= step;
+                *vol = *v0 * jdet.abs();
+                if step > 0.0 && jdet.is_finite() && *jdet > 0.0 {
                     None
                 } else {
-                    Some((k, det))
+                    Some((k, *jdet))
                 }
             })
             .find_first(|r| r.is_some())
