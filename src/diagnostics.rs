@@ -47,7 +47,8 @@ pub fn totals(sim: &Simulation) -> Totals {
 pub struct Conservation {
     /// `|M + M_out − M₀| / M₀`.
     pub mass_rel: f64,
-    /// `|E + E_out − E₀| / E₀` (kinetic + internal).
+    /// `|E + E_out − W_b − E₀| / E₀` (kinetic + internal; `W_b` the pressure
+    /// work done through open sides).
     pub energy_rel: f64,
     /// `|P + P_out − P₀|` (absolute: the initial momentum is often zero).
     pub momentum_abs: f64,
@@ -59,7 +60,8 @@ pub fn conservation(sim: &Simulation, initial: &Totals) -> Conservation {
     let o = &sim.outflowed;
     Conservation {
         mass_rel: ((t.mass + o.mass) - initial.mass).abs() / initial.mass,
-        energy_rel: ((t.energy() + o.energy) - initial.energy()).abs() / initial.energy().abs(),
+        energy_rel: ((t.energy() + o.energy - o.boundary_work) - initial.energy()).abs()
+            / initial.energy().abs(),
         momentum_abs: ((t.momentum_x + o.momentum_x) - initial.momentum_x)
             .hypot((t.momentum_y + o.momentum_y) - initial.momentum_y),
     }

@@ -60,6 +60,14 @@ pub trait GridSolverRuntime: Send + Sync + Debug {
     /// `cell_work_p` (pressure) and `cell_work_q` (viscosity) and the
     /// divergence `cell_div` they used, all with ghost layers filled.
     fn advance(&mut self, grid: &Grid, state: &mut GridState, dt: f64);
+    /// Energy gained in the last Lagrangian phase through the domain's open
+    /// sides: the work of the grid forces plus the cells' work, which cancel
+    /// exactly where force and work are adjoint.
+    fn boundary_work(&self, grid: &Grid, state: &GridState) -> f64;
+    /// How often a limiter the scenario asked for acted (0 when there is none).
+    fn limiter_uses(&self) -> u64 {
+        0
+    }
 }
 
 // ---------------------------------------------------------------- volume update

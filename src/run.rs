@@ -76,6 +76,8 @@ pub struct Health {
     pub floors_used: u64,
     /// Floor uses by kind.
     pub floors: FloorCounts,
+    /// Limiter uses (grid solver), counted like floors.
+    pub limiters_used: u64,
 }
 
 /// The machine-readable result of a run (`summary.json`).
@@ -419,7 +421,9 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
                 time: sim.time,
                 dt,
                 totals: t,
-                energy_rel: (t.energy() + sim.outflowed.energy - initial.energy())
+                energy_rel: (t.energy() + sim.outflowed.energy
+                    - sim.outflowed.boundary_work
+                    - initial.energy())
                     / initial.energy(),
                 min_density: r,
                 min_pressure: p,
@@ -484,6 +488,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             min_pressure: min_p,
             floors_used: sim.floor_counts.total(),
             floors: sim.floor_counts,
+            limiters_used: sim.limiter_uses(),
         },
         errors,
         phases: sim.phases,

@@ -104,6 +104,12 @@ pub struct ParticleSpec {
     /// How a cell's pressure work is shared among its particles.
     #[serde(default)]
     pub energy_share: EnergyShare,
+    /// Give the particles, as heat, the kinetic energy the grid gained but the
+    /// FLIP velocity increments do not carry back (`½ Σ_n W |Δu_n|² − ½ |Δu_p|²`
+    /// per unit mass, never negative): total energy is then conserved exactly.
+    /// Default true; false is classic FLIP, which loses that energy.
+    #[serde(default = "yes")]
+    pub heat_kinetic_deficit: bool,
 }
 
 /// How the grid's `p dV` work is handed to the particles of a cell.

@@ -51,6 +51,9 @@ pub struct Outflowed {
     pub momentum_y: f64,
     /// Kinetic plus internal energy.
     pub energy: f64,
+    /// Work done on the gas by the pressure outside open (outflow) sides,
+    /// measured on the grid as the step's total energy change there.
+    pub boundary_work: f64,
 }
 
 #[derive(Debug, Default)]
@@ -63,6 +66,9 @@ struct Scratch {
     dq: Vec<f64>,
     work: Vec<f64>,
     visc: Vec<f64>,
+    /// Node field `|u^L − uⁿ|²` and its interpolation to particles.
+    du2_nodes: Vec<f64>,
+    du2: Vec<f64>,
     keep: Vec<bool>,
 }
 
@@ -87,6 +93,11 @@ pub struct Simulation {
     pub pic_fraction: f64,
     /// How a cell's pressure work is shared among its particles.
     pub energy_share: EnergyShare,
+    /// Whether any side is an outflow (open) boundary.
+    open_boundaries: bool,
+    /// Whether the kinetic energy the grid gains but the particles do not is
+    /// given to the particles as heat (exact total-energy conservation).
+    pub heat_kinetic_deficit: bool,
     /// Simulated time.
     pub time: f64,
     /// Completed steps.
@@ -146,6 +157,14 @@ impl Simulation {
             dt_min: scn.time.dt_min,
             pic_fraction: scn.particles.pic_fraction,
             energy_share: scn.particles.energy_share,
+            heat_kinetic_deficit: scn.particles.heat_kinetic_deficit,
+            open_boundaries: [
+                scn.boundaries.left,
+                scn.boundaries.right,
+                scn.boundaries.bottom,
+                scn.boundaries.top,
+            ]
+            .contains(&Boundary::Outflow),
             time: 0.0,
             step: 0,
             last_dt: None,
@@ -170,6 +189,11 @@ impl Simulation {
     /// The kernel transfers (for diagnostics and plugins).
     pub fn transfers(&self) -> &dyn Transfers {
         self.transfers.as_ref()
+    }
+
+    /// How often the grid solver's limiters acted.
+    pub fn limiter_uses(&self) -> u64 {
+        self.solver.limiter_uses()
     }
 
     /// Whether the scene has a volume update.
@@ -353,6 +377,9 @@ impl Simulation {
         let t0 = Instant::now();
         let dt = self.time_step(t_limit)?; // 0
         self.solver.advance(&self.grid, &mut self.state, dt); // 3
+        if self.open_boundaries {
+            self.outflowed.boundary_work += self.solver.boundary_work(&self.grid, &self.state);
+        }
         self.phases.grid_solve += t0.elapsed().as_secs_f64();
         self.interpolate_to_particles()?; // 4
         if let Some(vol) = self.volume.as_mut() {
@@ -404,6 +431,20 @@ impl Simulation {
             &[&s.node_ul, &s.node_vl, &s.node_du, &s.node_dv],
             &mut [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv],
         );
+        let heat = self.heat_kinetic_deficit;
+        if heat {
+            sc.du2_nodes.clear();
+            sc.du2_nodes
+                .extend(s.node_du.iter().zip(&s.node_dv).map(|(a, b)| a * a + b * b));
+            sc.du2.resize(n, 0.0);
+            self.transfers.gather(
+                &self.grid,
+                Stagger::Node,
+                pos,
+                &[&sc.du2_nodes],
+                &mut [&mut sc.du2],
+            );
+        }
         // The cell's work goes to its particles: the pressure part either in
         // proportion to each particle's internal energy (`adiabatic`: every
         // particle of a cell changes e by the same factor, as in an adiabatic
@@ -452,14 +493,25 @@ impl Simulation {
         let a = self.pic_fraction;
         let adiabatic = self.energy_share == EnergyShare::Adiabatic;
         let (ul, vl, du, dv, de, dq) = (&sc.ul, &sc.vl, &sc.du, &sc.dv, &sc.de, &sc.dq);
+        let du2 = &sc.du2;
         p.u.par_iter_mut()
             .zip(p.v.par_iter_mut())
             .zip(p.e.par_iter_mut())
             .enumerate()
             .for_each(|(k, ((u, v), e))| {
-                *u = (1.0 - a) * (*u + du[k]) + a * ul[k];
-                *v = (1.0 - a) * (*v + dv[k]) + a * vl[k];
-                *e += if adiabatic { de[k] * *e } else { de[k] } + dq[k];
+                let (u0, v0) = (*u, *v);
+                *u = (1.0 - a) * (u0 + du[k]) + a * ul[k];
+                *v = (1.0 - a) * (v0 + dv[k]) + a * vl[k];
+                let mut gain = if adiabatic { de[k] * *e } else { de[k] } + dq[k];
+                if heat {
+                    // The grid's kinetic energy gain minus the particle's:
+                    // ½ Σ W |Δu_n|² + u·Δu − ½ (|u'|² − |u|²), never negative
+                    // for pure FLIP (Jensen), summing to the grid's exactly.
+                    let grid_gain = 0.5 * du2[k] + u0 * du[k] + v0 * dv[k];
+                    let own_gain = 0.5 * (*u * *u + *v * *v - u0 * u0 - v0 * v0);
+                    gain += grid_gain - own_gain;
+                }
+                *e += gain;
             });
         let healthy = |p: &Particles, k: usize| {
             p.e[k] > 0.0 && p.e[k].is_finite() && p.u[k].is_finite() && p.v[k].is_finite()

@@ -40,6 +40,12 @@ pub struct ExplicitLagrangian {
     /// Which volume weights the pressure force and work.
     #[serde(default)]
     pub work_volume: WorkVolume,
+    /// Vacuum-edge limiter (off at 0): a node whose mass is below this
+    /// fraction of the mean mass of its four cells is accelerated as if it
+    /// had that mass. Such nodes sit in the thin tail of a particle's kernel
+    /// at a vacuum edge, where `F/m` is unbounded; every use is counted.
+    #[serde(default)]
+    pub node_mass_floor: f64,
 }
 
 /// The volume that weights the pressure force and the `p dV` work of a cell.
@@ -89,7 +95,21 @@ impl GridSolver for ExplicitLagrangian {
                 ));
             }
         }
+        if !(self.node_mass_floor.is_finite() && (0.0..=1.0).contains(&self.node_mass_floor)) {
+            return Err(ScenarioError::invalid(
+                "grid_solver.node_mass_floor",
+                format!(
+                    "is {}: needs a fraction between 0 (off) and 1",
+                    self.node_mass_floor
+                ),
+                "use 0 (off) or e.g. 0.25",
+            ));
+        }
         Ok(Box::new(ExplicitRuntime {
+            impulse_x: ctx.grid.field(Stagger::Node),
+            impulse_y: ctx.grid.field(Stagger::Node),
+            node_mass_floor: self.node_mass_floor,
+            limiter_uses: 0,
             visc: v,
             work_volume: self.work_volume,
             gamma: ctx.gamma,
@@ -108,6 +128,11 @@ register_plugin!(
 
 #[derive(Debug)]
 struct ExplicitRuntime {
+    /// `Δt F_n` per node of the last step.
+    impulse_x: Vec<f64>,
+    impulse_y: Vec<f64>,
+    node_mass_floor: f64,
+    limiter_uses: u64,
     visc: Viscosity,
     work_volume: WorkVolume,
     gamma: f64,
@@ -148,6 +173,30 @@ impl ExplicitRuntime {
 }
 
 impl GridSolverRuntime for ExplicitRuntime {
+    fn limiter_uses(&self) -> u64 {
+        self.limiter_uses
+    }
+
+    fn boundary_work(&self, grid: &Grid, s: &GridState) -> f64 {
+        // Σ_n ū·(Δt F) + Σ_c ΔE_c: zero to round-off where force and work are
+        // adjoint (walls, periodic sides), the open sides' pressure work else.
+        let mut total = 0.0;
+        for j in grid.y.canonical(Stagger::Node) {
+            for i in grid.x.canonical(Stagger::Node) {
+                let k = grid.index(Stagger::Node, i, j);
+                total += 0.5 * (s.node_u[k] + s.node_ul[k]) * self.impulse_x[k]
+                    + 0.5 * (s.node_v[k] + s.node_vl[k]) * self.impulse_y[k];
+            }
+        }
+        for j in grid.y.canonical(Stagger::Cell) {
+            for i in grid.x.canonical(Stagger::Cell) {
+                let k = grid.index(Stagger::Cell, i, j);
+                total += s.cell_work_p[k] + s.cell_work_q[k];
+            }
+        }
+        total
+    }
+
     fn stable_dt(&mut self, grid: &Grid, s: &GridState, gamma: f64, cfl: f64) -> (f64, usize) {
         Self::cell_divergence(grid, &s.node_u, &s.node_v, &mut self.div);
         let nxc = grid.x.len(Stagger::Cell);
@@ -249,13 +298,22 @@ impl GridSolverRuntime for ExplicitRuntime {
         let cyn = grid.y.canonical(Stagger::Node);
         let (ax, ay) = (&grid.x, &grid.y);
         let (mass, u, v) = (&s.node_mass, &s.node_u, &s.node_v);
-        s.node_ul
+        let cell_mass = &s.cell_mass;
+        let floor = self.node_mass_floor;
+        let uses: u64 = s
+            .node_ul
             .par_chunks_mut(nxn)
             .zip(s.node_vl.par_chunks_mut(nxn))
+            .zip(
+                self.impulse_x
+                    .par_chunks_mut(nxn)
+                    .zip(self.impulse_y.par_chunks_mut(nxn)),
+            )
             .enumerate()
-            .for_each(|(j, (ul, vl))| {
+            .map(|(j, ((ul, vl), (ix, iy)))| {
+                let mut uses = 0u64;
                 if !cyn.contains(&j) {
-                    return;
+                    return 0;
                 }
                 for i in cxn.clone() {
                     let k = j * nxn + i;
@@ -263,6 +321,8 @@ impl GridSolverRuntime for ExplicitRuntime {
                     if m <= 0.0 {
                         ul[i] = 0.0;
                         vl[i] = 0.0;
+                        ix[i] = 0.0;
+                        iy[i] = 0.0;
                         continue;
                     }
                     // Cells around node (i, j): (i-1, j-1), (i, j-1), (i-1, j), (i, j).
@@ -273,6 +333,16 @@ impl GridSolverRuntime for ExplicitRuntime {
                     let gx = hx * (ptot[c11] + ptot[c10] - ptot[c01] - ptot[c00]);
                     let gy = hy * (ptot[c11] + ptot[c01] - ptot[c10] - ptot[c00]);
                     let w = ax.node_weight(i) * ay.node_weight(j);
+                    let mut m = m;
+                    if floor > 0.0 {
+                        let mean = 0.25
+                            * w
+                            * (cell_mass[c00] + cell_mass[c01] + cell_mass[c10] + cell_mass[c11]);
+                        if m < floor * mean {
+                            m = floor * mean;
+                            uses += 1;
+                        }
+                    }
                     let mut a_x = -w * gx / m;
                     let mut a_y = -w * gy / m;
                     if ax.is_wall_node(i) {
@@ -281,10 +351,16 @@ impl GridSolverRuntime for ExplicitRuntime {
                     if ay.is_wall_node(j) {
                         a_y = 0.0;
                     }
+                    // The impulse of the force itself (not of a limited acceleration).
+                    ix[i] = dt * a_x * m;
+                    iy[i] = dt * a_y * m;
                     ul[i] = u[k] + dt * a_x;
                     vl[i] = v[k] + dt * a_y;
                 }
-            });
+                uses
+            })
+            .sum();
+        self.limiter_uses += uses;
         grid.fill(Stagger::Node, &mut s.node_ul, Some(0));
         grid.fill(Stagger::Node, &mut s.node_vl, Some(1));
         for (((du, dv), (ul, vl)), (u, v)) in s

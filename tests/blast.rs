@@ -1,0 +1,47 @@
+//! Sedov-like blast: the shock radius converges to the cylindrical
+//! Sedov–Taylor solution, and the run stays positive with every limiter use
+//! counted.
+
+mod common;
+use common::{error, run_scenario};
+
+/// R = ξ₀ (E t²/ρ)^{1/4} with ξ₀(1.4) = 1.00402 (cylindrical). The set-up
+/// departs from the point blast by its finite initial radius (0.05) and the
+/// ambient pressure 0.1 (post-shock pressure ~2 at t = 0.1), both of order a
+/// per cent. Measured: 7.5% at 64², 2.0% at 128², 0.3% at 256². We assert
+/// 5% at 128² and that the error falls from 64² to 128².
+#[test]
+fn shock_radius_approaches_sedov_taylor() {
+    let coarse = run_scenario(
+        "blast_hydro.json",
+        &["grid.nx=64", "grid.ny=64", "output.every=0"],
+    );
+    let fine = run_scenario(
+        "blast_hydro.json",
+        &["grid.nx=128", "grid.ny=128", "output.every=0"],
+    );
+    let theory = error(&fine, "shock_radius_theory");
+    assert!(
+        (theory - 1.00402 * (0.01f64).powf(0.25)).abs() < 1e-4,
+        "theory {theory}"
+    );
+    let (ec, ef) = (
+        error(&coarse, "shock_radius_rel_error"),
+        error(&fine, "shock_radius_rel_error"),
+    );
+    assert!(ef < 0.05, "128²: {ef}");
+    assert!(ef < ec, "error does not fall: {ec} → {ef}");
+    for s in [&coarse, &fine] {
+        assert!(s.health.min_density > 0.0 && s.health.min_pressure > 0.0);
+        assert_eq!(s.health.floors_used, 0);
+        // The vacuum-edge limiter acts (in the evacuated centre) and is counted.
+        assert!(s.health.limiters_used > 0);
+        // Walls: force and work adjoint; the limiter alone breaks energy
+        // conservation, measured 3.7e-3 at 128².
+        assert!(
+            s.conservation.energy_rel < 1e-2,
+            "energy {}",
+            s.conservation.energy_rel
+        );
+    }
+}
