@@ -7,12 +7,13 @@
 //!
 //! The grid velocity in `∇u_p` is an option. The paper uses the end-of-step
 //! velocity `u^{n+1}`; we default to the time-centred `(uⁿ + u^{n+1})/2`, the
-//! velocity whose divergence the grid solver's `p dV` work uses. With
-//! `u^{n+1}` the volume change and the work disagree at every step, and the
-//! Sod tube at 512 and 1024 cells grows a post-shock oscillation that drives
-//! a particle's internal energy negative within ~450–560 steps; with the
-//! time-centred velocity it runs stably (see docs/findings.md).
-
+//! velocity whose divergence the grid solver's `p dV` work uses, so that a
+//! particle's volume change and its share of the work agree. Measured on Sod
+//! (docs/findings.md) the two differ by ~10% in the density error; early in
+//! development, with energy shared per unit mass and no kinetic-deficit heat,
+//! `u^{n+1}` made the 512- and 1024-cell tubes grow a post-shock oscillation
+//! that drove a particle's energy negative, which the time-centred velocity
+//! did not.
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Stagger;
 use crate::particles::{Column, Particles};
