@@ -1,5 +1,7 @@
-//! Sod density profile at t = 0.2 against the exact Riemann solution, for
-//! each volume update. Writes `docs/sod_profile.png`.
+//! Sod density profile at t = 0.2 against the exact Riemann solution: fixed
+//! volumes, and the deformation gradient with the seed paper's
+//! volume-normalised pressure and with the energy pressure (where the volume
+//! update only normalises the reported density). Writes `docs/sod_profile.png`.
 //!
 //! `cargo run --release --example figure_sod_profile [-- NX]` (default 256).
 
@@ -11,12 +13,14 @@ use flipmhd::scenario::Scenario;
 use flipmhd::step::Simulation;
 use std::path::Path;
 
-fn profile(n: usize, volume: &str) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+fn profile(n: usize, volume: &str, pressure: &str) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/sod.json");
-    let loaded = Scenario::load(
-        &path,
-        &[format!("grid.nx={n}"), format!("volume.type={volume}")],
-    )?;
+    let sets = [
+        format!("grid.nx={n}"),
+        format!("volume.type={volume}"),
+        format!("grid_solver.pressure={pressure}"),
+    ];
+    let loaded = Scenario::load(&path, &sets)?;
     let mut sim = Simulation::new(&loaded.scenario)?;
     let t_end = loaded.scenario.time.t_end;
     while t_end - sim.time > 1e-12 {
@@ -61,8 +65,9 @@ fn main() -> anyhow::Result<()> {
         .iter()
         .map(|x| exact.sample((x - 0.5) / 0.2).rho)
         .collect();
-    let (x, dg) = profile(n, "deformation_gradient")?;
-    let (_, none) = profile(n, "none")?;
+    let (x, dg) = profile(n, "deformation_gradient", "density")?;
+    let (_, dge) = profile(n, "deformation_gradient", "energy")?;
+    let (_, none) = profile(n, "none", "energy")?;
     let png = line_png(
         &format!("Sod, t = 0.2, {n} cells, 4 particles per cell"),
         "x",
@@ -75,9 +80,15 @@ fn main() -> anyhow::Result<()> {
                 style: SeriesStyle::Line,
             },
             Series {
-                name: "deformation gradient",
+                name: "deformation gradient, volume-normalised pressure (paper)",
                 x: &x,
                 y: &dg,
+                style: SeriesStyle::Points,
+            },
+            Series {
+                name: "deformation gradient, energy pressure (shipped)",
+                x: &x,
+                y: &dge,
                 style: SeriesStyle::Points,
             },
             Series {

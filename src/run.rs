@@ -122,6 +122,9 @@ pub struct Summary {
     pub health: Health,
     /// The problem's own error measures against its exact or reference solution.
     pub errors: BTreeMap<String, f64>,
+    /// Things to know about this result (e.g. an error measure that could
+    /// not be computed).
+    pub warnings: Vec<String>,
     /// Wall seconds per phase of the cycle.
     pub phases: PhaseTimes,
 }
@@ -347,6 +350,11 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     let scn = &loaded.scenario;
     let mut sim = Simulation::new(scn)?;
     prepare_output_dir(&opts.out_dir)?;
+    // Mark the directory as holding a run in progress, so that a crash or a
+    // failed write never leaves an earlier run's summary claiming completion.
+    let summary_path = opts.out_dir.join("summary.json");
+    let running = serde_json::json!({"scenario": scn.name, "status": "running"});
+    write_atomic(&summary_path, running.to_string().as_bytes()).map_err(io_err(&summary_path))?;
     let threads = rayon::current_num_threads();
     let initial = totals(&sim);
     let particles_initial = sim.particles.len();
@@ -460,7 +468,13 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     } else {
         BTreeMap::new()
     };
+    let warnings = errors
+        .iter()
+        .filter(|(_, v)| !v.is_finite())
+        .map(|(k, v)| format!("error measure `{k}` is {v}: the problem could not compute it (for a fitted rate, check that its window lies inside the run)"))
+        .collect();
     let summary = Summary {
+        warnings,
         scenario: scn.name.clone(),
         status: if failure.is_none() {
             "completed"

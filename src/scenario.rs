@@ -530,22 +530,25 @@ impl Scenario {
                 ));
             }
         }
-        if let Some(f) = &self.floors {
-            for (field, v) in [
-                ("floors.density", f.density),
-                ("floors.pressure", f.pressure),
-                ("floors.specific_energy", f.specific_energy),
-            ] {
-                if let Some(v) = v {
-                    if !(v.is_finite() && v > 0.0) {
-                        return Err(ScenarioError::invalid(
-                            field,
-                            format!("is {v}: a floor must be finite and positive"),
-                            "remove it or give a small positive value",
-                        ));
-                    }
-                }
+        if let Some(v) = self.floors.and_then(|f| f.specific_energy) {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ScenarioError::invalid(
+                    "floors.specific_energy",
+                    format!("is {v}: a floor must be finite and positive"),
+                    "remove it or give a small positive value",
+                ));
             }
+        }
+        let every = self.output.every;
+        if every > 0.0 && every < 1e-4 * self.time.t_end {
+            return Err(ScenarioError::invalid(
+                "output.every",
+                format!(
+                    "is {every}: more than 10000 snapshots before t_end = {}",
+                    self.time.t_end
+                ),
+                "use 0 (final state only) or an interval of at least t_end / 10000",
+            ));
         }
         Ok(())
     }

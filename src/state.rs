@@ -44,7 +44,9 @@ pub struct GridState {
     /// Pressure work of the Lagrangian phase per cell, `−Δt ΔV p D(ū)`
     /// (internal energy gained by the cell's particles).
     pub cell_work_p: Vec<f64>,
-    /// Viscous work per cell, `−Δt ΔV q D(ū)` (never negative).
+    /// Viscous work per cell, `−Δt ΔV q D(ū)`: positive in compression; it can
+    /// be slightly negative where the flow turns within a step (`q` is set by
+    /// `D(uⁿ)`, the work by the time-centred `D(ū)`).
     pub cell_work_q: Vec<f64>,
     /// Cell divergence of the time-centred velocity `(uⁿ + u^L)/2` of the
     /// Lagrangian phase: the divergence its `p dV` work used.
@@ -81,35 +83,32 @@ impl GridState {
 }
 
 /// Optional floors, applied only when the scenario asks; every use is counted.
+///
+/// Only the particles' specific internal energy has a floor: it adds energy
+/// where it acts, and that energy is counted. (A floor on grid density or
+/// pressure would raise the pressure with no energy behind it, so expansion
+/// work could take more energy than the particles hold.)
 #[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Floors {
-    /// Minimum grid density (cells that hold mass).
-    #[serde(default)]
-    pub density: Option<f64>,
-    /// Minimum grid pressure.
-    #[serde(default)]
-    pub pressure: Option<f64>,
     /// Minimum particle specific internal energy.
     #[serde(default)]
     pub specific_energy: Option<f64>,
 }
 
-/// How often each floor acted.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+/// How often each floor acted, and what it added.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
 pub struct FloorCounts {
-    /// Density floor uses.
-    pub density: u64,
-    /// Pressure floor uses.
-    pub pressure: u64,
-    /// Specific-energy floor uses.
+    /// Specific-energy floor uses (particle-steps).
     pub specific_energy: u64,
+    /// Internal energy the floor added.
+    pub energy_added: f64,
 }
 
 impl FloorCounts {
     /// Total uses.
     pub fn total(&self) -> u64 {
-        self.density + self.pressure + self.specific_energy
+        self.specific_energy
     }
 }
 
@@ -117,13 +116,7 @@ impl FloorCounts {
 /// normal velocity on walls), `e = E/m`, `ρ = m / V` (projected volume when a
 /// volume update runs, else the cell area) and `p = (γ-1)ρe` in cells; fills
 /// the ghost layers.
-pub fn derive_primitives(
-    grid: &Grid,
-    s: &mut GridState,
-    gamma: f64,
-    floors: Option<&Floors>,
-    counts: &mut FloorCounts,
-) {
+pub fn derive_primitives(grid: &Grid, s: &mut GridState, gamma: f64) {
     let nxs = grid.x.len(Stagger::Node);
     for (k, ((m, u), v)) in s
         .node_mass
@@ -152,29 +145,15 @@ pub fn derive_primitives(
     grid.fill(Stagger::Node, &mut s.node_v, Some(1));
 
     let area = grid.cell_area();
-    let (rho_floor, p_floor) = floors.map_or((None, None), |f| (f.density, f.pressure));
     for k in 0..s.cell_mass.len() {
         let m = s.cell_mass[k];
         if m > 0.0 {
             let vol = s.cell_volume.as_ref().map_or(area, |v| v[k]);
-            let mut rho = if vol > 0.0 { m / vol } else { m / area };
-            if let Some(f) = rho_floor {
-                if rho < f {
-                    rho = f;
-                    counts.density += 1;
-                }
-            }
+            let rho = if vol > 0.0 { m / vol } else { m / area };
             let e = s.cell_energy[k] / m;
-            let mut p = (gamma - 1.0) * rho * e;
-            if let Some(f) = p_floor {
-                if p < f {
-                    p = f;
-                    counts.pressure += 1;
-                }
-            }
             s.rho[k] = rho;
             s.e[k] = e;
-            s.p[k] = p;
+            s.p[k] = (gamma - 1.0) * rho * e;
         } else {
             s.rho[k] = 0.0;
             s.e[k] = 0.0;

@@ -95,6 +95,8 @@ pub struct Simulation {
     pub energy_share: EnergyShare,
     /// Whether any side is an outflow (open) boundary.
     open_boundaries: bool,
+    /// Whether `state` describes the particles as they are now.
+    grid_current: bool,
     /// Whether the kinetic energy the grid gains but the particles do not is
     /// given to the particles as heat (exact total-energy conservation).
     pub heat_kinetic_deficit: bool,
@@ -102,7 +104,7 @@ pub struct Simulation {
     pub time: f64,
     /// Completed steps.
     pub step: u64,
-    /// Last step size.
+    /// Last step size before any cut to an output time (the growth cap's reference).
     pub last_dt: Option<f64>,
     /// Floors, if the scenario asks for them.
     pub floors: Option<Floors>,
@@ -165,6 +167,7 @@ impl Simulation {
                 scn.boundaries.top,
             ]
             .contains(&Boundary::Outflow),
+            grid_current: false,
             time: 0.0,
             step: 0,
             last_dt: None,
@@ -194,16 +197,6 @@ impl Simulation {
     /// How often the grid solver's limiters acted.
     pub fn limiter_uses(&self) -> u64 {
         self.solver.limiter_uses()
-    }
-
-    /// Whether the scene has a volume update.
-    pub fn has_volume_update(&self) -> bool {
-        self.volume.is_some()
-    }
-
-    /// Whether the scene has a magnetic field.
-    pub fn has_magnetic(&self) -> bool {
-        self.magnetic.is_some()
     }
 
     fn observation(&self) -> Observation<'_> {
@@ -238,8 +231,12 @@ impl Simulation {
     /// Re-projects the particles to the grid (steps 1 and 2 only), so that the
     /// grid state describes the particles at the current time.
     pub fn refresh_grid(&mut self) -> Result<(), SimulationError> {
-        self.project_to_grid();
-        self.project_magnetic()
+        if !self.grid_current {
+            self.project_to_grid();
+            self.project_magnetic()?;
+            self.grid_current = true;
+        }
+        Ok(())
     }
 
     /// Step 1: particles → grid.
@@ -292,13 +289,7 @@ impl Simulation {
         if let Some(cv) = s.cell_volume.as_mut() {
             g.fold(Stagger::Cell, cv, None);
         }
-        derive_primitives(
-            g,
-            s,
-            self.gamma,
-            self.floors.as_ref(),
-            &mut self.floor_counts,
-        );
+        derive_primitives(g, s, self.gamma);
         self.phases.p2g += t0.elapsed().as_secs_f64();
     }
 
@@ -350,6 +341,9 @@ impl Simulation {
         if let Some(last) = self.last_dt {
             dt = dt.min(last * self.dt_growth);
         }
+        // The growth cap refers to the step the physics allowed, not to one
+        // cut short to land on an output time.
+        self.last_dt = Some(dt);
         let remaining = t_limit - self.time;
         if dt >= remaining {
             dt = remaining;
@@ -362,7 +356,7 @@ impl Simulation {
                 self.cell_name(at),
                 "stable time step",
                 stable,
-                "the signal speed diverged or the grid collapsed: check the initial state, lower the CFL number, or add a volume update",
+                "the signal speed diverged: check the initial state, lower the CFL number, or (near vacuum) set grid_solver.node_mass_floor",
             ));
         }
         Ok(dt)
@@ -370,10 +364,8 @@ impl Simulation {
 
     /// Advances one step, not past `t_limit`. Returns the step size.
     pub fn step(&mut self, t_limit: f64) -> Result<f64, SimulationError> {
-        if self.step > 0 {
-            self.project_to_grid(); // 1
-            self.project_magnetic()?; // 2
-        }
+        self.refresh_grid()?; // 1, 2 (unless already current)
+        self.grid_current = false;
         let t0 = Instant::now();
         let dt = self.time_step(t_limit)?; // 0
         self.solver.advance(&self.grid, &mut self.state, dt); // 3
@@ -409,7 +401,6 @@ impl Simulation {
         self.push_particles(dt)?; // 7
         self.time += dt;
         self.step += 1;
-        self.last_dt = Some(dt);
         Ok(dt)
     }
 
@@ -513,20 +504,23 @@ impl Simulation {
                 }
                 *e += gain;
             });
+        let floor = self.floors.and_then(|f| f.specific_energy).unwrap_or(0.0);
         let healthy = |p: &Particles, k: usize| {
-            p.e[k] > 0.0 && p.e[k].is_finite() && p.u[k].is_finite() && p.v[k].is_finite()
+            p.e[k] > floor && p.e[k].is_finite() && p.u[k].is_finite() && p.v[k].is_finite()
         };
         let mut bad = (0..n).into_par_iter().find_first(|&k| !healthy(p, k));
-        if let (Some(_), Some(f)) = (bad, self.floors.and_then(|f| f.specific_energy)) {
-            // The scenario asked for an energy floor: apply it (counted) to
-            // every finite particle below it; anything non-finite still fails.
+        if bad.is_some() && floor > 0.0 {
+            // The scenario asked for an energy floor: raise every finite
+            // particle below it (counted, with the energy added); anything
+            // non-finite still fails.
             bad = None;
             for k in 0..n {
                 if healthy(p, k) {
                     continue;
                 }
                 if p.e[k].is_finite() && p.u[k].is_finite() && p.v[k].is_finite() {
-                    p.e[k] = f;
+                    self.floor_counts.energy_added += p.m[k] * (floor - p.e[k]);
+                    p.e[k] = floor;
                     self.floor_counts.specific_energy += 1;
                 } else {
                     bad = Some(k);
@@ -615,7 +609,8 @@ fn apply_boundary(
     lower: Boundary,
     upper: Boundary,
 ) -> (f64, bool) {
-    if x >= lo && x < hi {
+    if (x >= lo && x < hi) || !x.is_finite() {
+        // A non-finite coordinate is left for the caller's check to report.
         return (x, true);
     }
     let len = hi - lo;

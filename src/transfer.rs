@@ -25,8 +25,6 @@ pub const CHUNK: usize = 8192;
 pub trait Spline1D: Send + Sync + Debug + 'static {
     /// Number of grid points a particle touches per axis (at most 4).
     const SUPPORT: usize;
-    /// Index of the first grid point in the stencil of grid coordinate `xi`.
-    fn base(xi: f64) -> isize;
     /// Base index, weights `W(xi - i)` and derivatives `dW/dxi` for the `SUPPORT` points.
     /// Entries past `SUPPORT` are zero.
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]);
@@ -159,7 +157,7 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                 let range = c * CHUNK..n.min((c + 1) * CHUNK);
                 let (mut jmin, mut jmax) = (usize::MAX, 0);
                 for p in range.clone() {
-                    let j = clamp_base(S::base(ay.coord(y[p], stagger)), nys, S::SUPPORT);
+                    let j = clamp_base(S::eval(ay.coord(y[p], stagger)).0, nys, S::SUPPORT);
                     jmin = jmin.min(j);
                     jmax = jmax.max(j);
                 }

@@ -6,12 +6,23 @@ use common::{error, run_scenario};
 
 /// Athena++ asserts L1 ≤ 0.011 at 128 cells (second order, HLLC); we ask of
 /// our FLIP scheme at twice the resolution the 0.01 the issue sets. Measured:
-/// ~5.4e-3 with the deformation-gradient volume update, ~4.6e-3 without.
+/// 5.5e-3 (deformation gradient), 4.9e-3 (trace-only), 4.8e-3 (fixed
+/// volumes) with the shipped energy pressure, where the volume update only
+/// normalises the reported density; 8.8e-3 with the seed paper's
+/// volume-normalised pressure, which we check too. Volume evolution does not
+/// help a shock tube.
 #[test]
 fn sod_density_error_at_256_cells() {
-    for volume in ["deformation_gradient", "none", "trace_only"] {
+    for (volume, pressure) in [
+        ("deformation_gradient", "energy"),
+        ("trace_only", "energy"),
+        ("none", "energy"),
+        ("deformation_gradient", "density"),
+        ("trace_only", "density"),
+    ] {
         let set = format!("volume.type={volume}");
-        let s = run_scenario("sod.json", &["grid.nx=256", &set]);
+        let pset = format!("grid_solver.pressure={pressure}");
+        let s = run_scenario("sod.json", &["grid.nx=256", &set, &pset]);
         let l1 = error(&s, "density_l1");
         assert!(l1 <= 0.01, "{volume}: density L1 {l1}");
         // Mass is carried by particles that never change mass and none left
@@ -34,7 +45,9 @@ fn sod_density_error_at_256_cells() {
 
 /// A shock-capturing scheme converges at first order in L1 near
 /// discontinuities (ratio 0.5); Athena++ asserts 0.6 at second order. We
-/// require err(512)/err(256) ≤ 0.75 (measured ~0.6–0.65).
+/// require err(512)/err(256) ≤ 0.75 (measured 0.64 and 0.61). With the
+/// volume-normalised pressure the contact goes unstable at 512 cells
+/// (docs/findings.md), so that combination is not part of this test.
 #[test]
 fn sod_converges_from_256_to_512_cells() {
     for volume in ["deformation_gradient", "none"] {

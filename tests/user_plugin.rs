@@ -67,9 +67,6 @@ struct Tent;
 
 impl Spline1D for Tent {
     const SUPPORT: usize = 2;
-    fn base(xi: f64) -> isize {
-        xi.floor() as isize
-    }
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
         let f = xi.floor();
         let t = xi - f;

@@ -9,19 +9,19 @@
 //! fraction `w_n`), the grid's kinetic-energy change equals minus its
 //! internal-energy change to round-off.
 //!
-//! Option `work_volume`: `cell_area` (default) uses ΔV as above;
-//! `projected` uses the projected gas volume `V_c = Σ V_p W` of a volume
-//! update instead, `F_n = −w_n (G (P V))_n`, `ΔE_c = −Δt V_c P_c (D ū)_c`
-//! (still exactly adjoint), so a partly empty cell (a free surface, a
-//! near-vacuum, a blast's evacuated centre) pushes and works only with the
-//! gas it holds. The price: `V_c` fluctuates with the particle positions even
-//! where `p` is uniform, which brings the ringing back in a uniform drift
-//! (density noise 1e-3 instead of round-off). Measured trade-offs are in
-//! docs/findings.md.
+//! Option `pressure`: where the cell pressure of the force and work comes
+//! from.
+//! - `density` (default): `p = (γ − 1) ρ_c e_c` with the cell density `ρ_c`,
+//!   which a volume update normalises by the projected particle volume,
+//!   `ρ_c = Σ m W / Σ V W` (the seed paper's method). Without a volume update
+//!   `ρ_c = m_c / ΔV`.
+//! - `energy`: `p = (γ − 1) E_c / ΔV` from the cell's internal energy, classic
+//!   FLIP. It is independent of particle volumes, so a volume update then only
+//!   changes the density the run reports and measures, not the flow.
 //!
-//! Viscosity: `q = ρ (c₂ L² (∇·u)² − c₁ c_s L ∇·u)` where `∇·u < 0`, else 0,
-//! `L = min(Δx, Δy)`.
-
+//! (Weighting force and work by the projected volume `V_c` instead of ΔV,
+//! which we tried, is the `energy` choice in disguise: `p V_c = (γ − 1) E_c`
+//! exactly.)
 use crate::error::ScenarioError;
 use crate::grid::{Grid, Stagger};
 use crate::plugin::{BuildContext, GridSolver, GridSolverRuntime};
@@ -37,27 +37,15 @@ pub struct ExplicitLagrangian {
     /// Artificial viscosity coefficients.
     #[serde(default)]
     pub viscosity: Viscosity,
-    /// Which volume weights the pressure force and work.
+    /// Where the cell pressure comes from.
     #[serde(default)]
-    pub work_volume: WorkVolume,
+    pub pressure: PressureFrom,
     /// Vacuum-edge limiter (off at 0): a node whose mass is below this
     /// fraction of the mean mass of its four cells is accelerated as if it
     /// had that mass. Such nodes sit in the thin tail of a particle's kernel
     /// at a vacuum edge, where `F/m` is unbounded; every use is counted.
     #[serde(default)]
     pub node_mass_floor: f64,
-}
-
-/// The volume that weights the pressure force and the `p dV` work of a cell.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum WorkVolume {
-    /// The cell area ΔV (default; keeps a uniform drift free of noise).
-    #[default]
-    CellArea,
-    /// The projected particle volume `Σ V_p W` (needs a volume update;
-    /// robust at free surfaces and near vacuum).
-    Projected,
 }
 
 /// Coefficients of the compression-only artificial viscosity.
@@ -77,6 +65,17 @@ impl Default for Viscosity {
             quadratic: 1.0,
         }
     }
+}
+
+/// The source of the cell pressure in the force and the work.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PressureFrom {
+    /// `(γ − 1) ρ_c e_c` with the (volume-normalised) cell density (default).
+    #[default]
+    Density,
+    /// `(γ − 1) E_c / ΔV`, classic FLIP, independent of particle volumes.
+    Energy,
 }
 
 #[typetag::serde(name = "explicit_lagrangian")]
@@ -111,9 +110,10 @@ impl GridSolver for ExplicitLagrangian {
             node_mass_floor: self.node_mass_floor,
             limiter_uses: 0,
             visc: v,
-            work_volume: self.work_volume,
+            pressure: self.pressure,
             gamma: ctx.gamma,
             ptot: ctx.grid.field(Stagger::Cell),
+            pcell: ctx.grid.field(Stagger::Cell),
             div: ctx.grid.field(Stagger::Cell),
         }))
     }
@@ -123,7 +123,7 @@ register_plugin!(
     GridSolver,
     "explicit_lagrangian",
     "explicit, energy-consistent Lagrangian phase on the staggered grid with compression-only viscosity",
-    r#"{"type": "explicit_lagrangian", "viscosity": {"linear": 0.2, "quadratic": 1.0}, "work_volume": "cell_area"}"#
+    r#"{"type": "explicit_lagrangian", "viscosity": {"linear": 0.2, "quadratic": 1.0}, "pressure": "density"}"#
 );
 
 #[derive(Debug)]
@@ -134,10 +134,12 @@ struct ExplicitRuntime {
     node_mass_floor: f64,
     limiter_uses: u64,
     visc: Viscosity,
-    work_volume: WorkVolume,
+    pressure: PressureFrom,
     gamma: f64,
-    /// `p + q` per cell.
+    /// `(p + q) ΔV` per cell.
     ptot: Vec<f64>,
+    /// The pressure `p` of the work per cell.
+    pcell: Vec<f64>,
     /// `∇·uⁿ` per cell.
     div: Vec<f64>,
 }
@@ -245,7 +247,12 @@ impl GridSolverRuntime for ExplicitRuntime {
             .reduce(
                 || (0.0, 0),
                 |a, b| {
-                    if b.0 > a.0 || !b.0.is_finite() || (b.0 == a.0 && b.1 < a.1) {
+                    // A total order, so the winner never depends on how rayon
+                    // splits the rows: non-finite speeds first, then the
+                    // largest, ties to the lower index.
+                    let key = |s: f64| if s.is_finite() { s } else { f64::INFINITY };
+                    let (ka, kb) = (key(a.0), key(b.0));
+                    if kb > ka || (kb == ka && b.1 < a.1) {
                         b
                     } else {
                         a
@@ -266,31 +273,37 @@ impl GridSolverRuntime for ExplicitRuntime {
         let area = grid.cell_area();
         let visc = self.visc;
         let gamma = self.gamma;
-        let work_volume = self.work_volume;
+        let pressure = self.pressure;
         let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
 
-        // Viscous pressure from the divergence of uⁿ (computed by stable_dt).
+        // Viscous pressure from the divergence of uⁿ (computed by stable_dt);
+        // `ptot` holds (p + q) ΔV and `pcell` the pressure of the work.
         let div = &self.div;
         self.ptot
             .par_chunks_mut(nxc)
+            .zip(self.pcell.par_chunks_mut(nxc))
             .enumerate()
-            .for_each(|(j, row)| {
-                for (i, pt) in row.iter_mut().enumerate() {
+            .for_each(|(j, (row, prow))| {
+                for (i, (pt, pc)) in row.iter_mut().zip(prow.iter_mut()).enumerate() {
                     let k = j * nxc + i;
-                    let rho = s.rho[k];
+                    let (p, rho) = match pressure {
+                        PressureFrom::Density => (s.p[k], s.rho[k]),
+                        PressureFrom::Energy => (
+                            (gamma - 1.0) * s.cell_energy[k] / area,
+                            s.cell_mass[k] / area,
+                        ),
+                    };
                     let d = div[k];
                     let mut q = 0.0;
                     if d < 0.0 && rho > 0.0 {
-                        let cs = (gamma * s.p[k].max(0.0) / rho).sqrt();
+                        let cs = (gamma * p.max(0.0) / rho).sqrt();
                         q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
                     }
-                    let vol = match (work_volume, s.cell_volume.as_ref()) {
-                        (WorkVolume::Projected, Some(v)) => v[k],
-                        _ => area,
-                    };
-                    *pt = (s.p[k] + q) * vol;
+                    *pc = p;
+                    *pt = (p + q) * area;
                 }
             });
+        let pcell = &self.pcell;
         let ptot = &self.ptot;
 
         // Node momentum: u^L = uⁿ + Δt F/m, F = −w G((p + q) V).
@@ -379,8 +392,6 @@ impl GridSolverRuntime for ExplicitRuntime {
         let cxc = grid.x.canonical(Stagger::Cell);
         let cyc = grid.y.canonical(Stagger::Cell);
         let (u, v, ul, vl) = (&s.node_u, &s.node_v, &s.node_ul, &s.node_vl);
-        let p = &s.p;
-        let cell_volume = s.cell_volume.as_deref();
         s.cell_work_p
             .par_chunks_mut(nxc)
             .zip(s.cell_work_q.par_chunks_mut(nxc))
@@ -396,12 +407,8 @@ impl GridSolverRuntime for ExplicitRuntime {
                         * (divergence(u, v, nxn, i, j, hx, hy)
                             + divergence(ul, vl, nxn, i, j, hx, hy));
                     dv[i] = d;
-                    let vol = match (work_volume, cell_volume) {
-                        (WorkVolume::Projected, Some(v)) => v[k],
-                        _ => area,
-                    };
-                    wp[i] = -dt * vol * p[k] * d;
-                    wq[i] = -dt * (ptot[k] - vol * p[k]) * d;
+                    wp[i] = -dt * area * pcell[k] * d;
+                    wq[i] = -dt * (ptot[k] - area * pcell[k]) * d;
                 }
             });
         grid.fill(Stagger::Cell, &mut s.cell_work_p, None);

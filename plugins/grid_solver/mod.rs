@@ -2,4 +2,4 @@
 
 pub mod explicit_lagrangian;
 
-pub use explicit_lagrangian::{ExplicitLagrangian, Viscosity, WorkVolume};
+pub use explicit_lagrangian::{ExplicitLagrangian, PressureFrom, Viscosity};

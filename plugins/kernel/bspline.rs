@@ -53,10 +53,6 @@ pub struct Cubic;
 impl Spline1D for Linear {
     const SUPPORT: usize = 2;
     #[inline(always)]
-    fn base(xi: f64) -> isize {
-        xi.floor() as isize
-    }
-    #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
         let f = xi.floor();
         let t = xi - f;
@@ -66,10 +62,6 @@ impl Spline1D for Linear {
 
 impl Spline1D for Quadratic {
     const SUPPORT: usize = 3;
-    #[inline(always)]
-    fn base(xi: f64) -> isize {
-        (xi + 0.5).floor() as isize - 1
-    }
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
         let c = (xi + 0.5).floor();
@@ -86,10 +78,6 @@ impl Spline1D for Quadratic {
 
 impl Spline1D for Cubic {
     const SUPPORT: usize = 4;
-    #[inline(always)]
-    fn base(xi: f64) -> isize {
-        xi.floor() as isize - 1
-    }
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
         let f = xi.floor();
@@ -129,7 +117,6 @@ mod tests {
     fn check_partition<S: Spline1D>() {
         for xi in samples() {
             let (base, w, dw) = S::eval(xi);
-            assert_eq!(base, S::base(xi));
             let sum: f64 = w.iter().sum();
             let dsum: f64 = dw.iter().sum();
             // Partition of unity and zero gradient sum hold to round-off.

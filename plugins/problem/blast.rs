@@ -67,10 +67,23 @@ impl Problem for Blast {
                     "is {}: smaller than a cell, so the disc holds no particle reliably",
                     self.radius
                 ),
-                "use a radius of at least two cells",
+                "use a radius of at least one cell (several for a round disc)",
             ));
         }
-        let area = std::f64::consts::PI * self.radius * self.radius;
+        // The energy goes to the particles the lattice places inside the disc,
+        // so normalise by their volume, not by π r² (they differ by a few per
+        // cent at moderate resolution). Jitter, if any, is ignored here.
+        let n = (ctx.particles_per_cell as f64).sqrt().round() as usize;
+        let (hx, hy) = (g.x.d / n as f64, g.y.d / n as f64);
+        let inside = (0..g.y.n * n)
+            .flat_map(|j| (0..g.x.n * n).map(move |i| (i, j)))
+            .filter(|&(i, j)| {
+                let x = g.x.lo + (i as f64 + 0.5) * hx;
+                let y = g.y.lo + (j as f64 + 0.5) * hy;
+                (x - cx).hypot(y - cy) < self.radius
+            })
+            .count();
+        let area = inside as f64 * hx * hy;
         let p_in = self.p_ambient + (ctx.gamma - 1.0) * self.energy / area;
         Ok(Box::new(BlastRuntime {
             cfg: self.clone(),

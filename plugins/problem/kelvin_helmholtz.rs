@@ -108,11 +108,11 @@ impl Problem for KelvinHelmholtz {
             }
         }
         let [b0, b1] = self.band;
-        if !(0.0 < b0 && b0 < b1 && b1 < 1.0) {
+        if !(0.0 < b0 && b0 < 0.5 && 0.5 < b1 && b1 < 1.0) {
             return Err(ScenarioError::invalid(
                 "problem.band",
                 format!("is [{b0}, {b1}]"),
-                "give 0 < y_lo < y_hi < 1 (fractions of the height)",
+                "give 0 < y_lo < 0.5 < y_hi < 1 (fractions of the height; one interface in each half, where the growth is measured)",
             ));
         }
         if self.mode == 0 {
@@ -122,11 +122,18 @@ impl Problem for KelvinHelmholtz {
                 "seed mode 1 or higher",
             ));
         }
-        if !(self.seed_width > 0.0 && self.amplitude.is_finite()) {
+        if !(self.seed_width.is_finite() && self.seed_width > 0.0) {
             return Err(ScenarioError::invalid(
                 "problem.seed_width",
                 format!("is {}", self.seed_width),
                 "use a positive width such as 0.05",
+            ));
+        }
+        if !self.amplitude.is_finite() {
+            return Err(ScenarioError::invalid(
+                "problem.amplitude",
+                format!("is {}", self.amplitude),
+                "use a small seed amplitude such as 0.01",
             ));
         }
         let [t0, t1] = self.fit_window;

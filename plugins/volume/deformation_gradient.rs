@@ -7,8 +7,7 @@
 //!
 //! The grid velocity in `∇u_p` is an option. The paper uses the end-of-step
 //! velocity `u^{n+1}`; we default to the time-centred `(uⁿ + u^{n+1})/2`, the
-//! velocity whose divergence the grid solver's `p dV` work uses, so that a
-//! particle's volume change and its share of the work agree. Measured on Sod
+//! velocity whose divergence the grid solver's `p dV` work uses. Measured on Sod
 //! (docs/findings.md) the two differ by ~10% in the density error; early in
 //! development, with energy shared per unit mass and no kinetic-deficit heat,
 //! `u^{n+1}` made the 512- and 1024-cell tubes grow a post-shock oscillation

@@ -3,8 +3,8 @@
 //!
 //! `∇·u_p` is the grid solver's own cell divergence of the time-centred
 //! velocity, interpolated to the particle: the very divergence its `p dV`
-//! work used, so each particle's volume change and its share of the work
-//! agree.
+//! work used (rather than the kernel gradient of the node velocity, which
+//! filters short waves differently).
 
 use crate::error::{ScenarioError, SimulationError};
 use crate::particles::{Column, Particles};
