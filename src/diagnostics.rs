@@ -47,10 +47,17 @@ pub fn totals(sim: &Simulation) -> Totals {
 pub struct Conservation {
     /// `|M + M_out − M₀| / M₀`.
     pub mass_rel: f64,
-    /// `|E + E_out − W_b − E₀| / E₀` (kinetic + internal; `W_b` the pressure
-    /// work done through open sides).
+    /// `|E + E_out − W_b − E₀| / E₀` (kinetic + internal). `W_b`, the work
+    /// done through open sides, is measured as the grid's net energy change in
+    /// each Lagrangian phase (zero to round-off wherever force and work are
+    /// adjoint), so with outflow sides this checks the particle–grid transfers
+    /// and limiters, not the solver's interior adjointness (which
+    /// `explicit_lagrangian`'s unit test checks).
     pub energy_rel: f64,
     /// `|P + P_out − P₀|` (absolute: the initial momentum is often zero).
+    /// It includes the physical push of walls and of the pressure outside
+    /// open sides (Sod: `(p_L − p_R) t L_y`), so it is a conservation check
+    /// only in periodic boxes.
     pub momentum_abs: f64,
 }
 

@@ -150,11 +150,6 @@ impl Axis {
         }
     }
 
-    /// Whether storage index `s` is a canonical (owned, interior) point.
-    pub fn is_canonical(&self, stagger: Stagger, s: usize) -> bool {
-        self.map(stagger)[s].0 == s
-    }
-
     /// Storage range of canonical points: the ones that carry independent values.
     pub fn canonical(&self, stagger: Stagger) -> std::ops::Range<usize> {
         match (stagger, self.periodic()) {

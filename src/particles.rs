@@ -60,11 +60,6 @@ impl Particles {
         Column(self.extra.len() - 1)
     }
 
-    /// Name of a plugin column.
-    pub fn column_name(&self, c: Column) -> &'static str {
-        self.names[c.0]
-    }
-
     /// Names and values of every plugin column, in creation order.
     pub fn columns(&self) -> impl Iterator<Item = (&'static str, &[f64])> {
         self.names
