@@ -818,3 +818,71 @@ fn non_square_particles_per_cell_is_rejected() {
     let e = assert_fails(&out, "per_cell = 3");
     assert_mentions(&e, "per_cell = 3", &["particles.per_cell", "3"]);
 }
+
+#[test]
+fn shock_tube_walls_reached_by_the_waves_are_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = sod_value();
+    v["boundaries"]["left"] = "wall".into();
+    v["boundaries"]["right"] = "wall".into();
+    v["time"]["t_end"] = 0.5.into();
+    let path = write_value(&tmp, "walls.json", &v);
+    // No size overrides: they would shorten the run below the reflection time.
+    check_and_run_fail_with(
+        &tmp,
+        &path,
+        &[],
+        &[],
+        &["boundaries.", "wall", "t_end"],
+        "reflecting walls",
+    );
+}
+
+#[test]
+fn too_many_snapshots_are_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = sod_value();
+    v["output"]["every"] = 1e-9.into();
+    let path = write_value(&tmp, "every.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["output.every", "10000"],
+        "tiny output interval",
+    );
+}
+
+#[test]
+fn kelvin_helmholtz_band_must_straddle_the_middle() {
+    let tmp = TempDir::new().unwrap();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/kelvin_helmholtz.json"),
+    )
+    .unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["problem"]["band"] = serde_json::json!([0.1, 0.3]);
+    let path = write_value(&tmp, "band.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["problem.band", "0.5"],
+        "band in one half",
+    );
+}
+
+#[test]
+fn non_positive_energy_floor_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = sod_value();
+    v["floors"] = serde_json::json!({"specific_energy": -1.0});
+    let path = write_value(&tmp, "floor.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["floors.specific_energy"],
+        "negative floor",
+    );
+}

@@ -4,6 +4,7 @@
 use super::density_l1;
 use crate::error::ScenarioError;
 use crate::exact::riemann::{Primitive, RiemannProblem};
+use crate::grid::Boundary;
 use crate::plugin::{BuildContext, FluidState, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
@@ -69,6 +70,31 @@ impl Problem for ShockTube {
                     "give positive, finite densities and pressures",
                 )
             })?;
+        // Walls reflect the waves: the exact solution of the open tube holds
+        // only until the fastest wave reaches one.
+        let speeds = exact.wave_speeds();
+        let slowest = speeds.iter().copied().fold(0.0, f64::min);
+        let fastest = speeds.iter().copied().fold(0.0, f64::max);
+        for (side, wall, reached) in [
+            (
+                "left",
+                g.x.lower == Boundary::Wall,
+                self.x0 + slowest * ctx.t_end <= g.x.lo,
+            ),
+            (
+                "right",
+                g.x.upper == Boundary::Wall,
+                self.x0 + fastest * ctx.t_end >= g.x.hi(),
+            ),
+        ] {
+            if wall && reached {
+                return Err(ScenarioError::invalid(
+                    format!("boundaries.{side}"),
+                    "is a wall that the waves reach before t_end, after which the exact solution no longer applies",
+                    "use outflow boundaries in x, a longer tube, or an earlier t_end",
+                ));
+            }
+        }
         Ok(Box::new(ShockTubeRuntime {
             cfg: self.clone(),
             exact,
