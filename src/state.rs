@@ -29,6 +29,12 @@ pub struct GridState {
     pub node_du: Vec<f64>,
     /// Increment (y).
     pub node_dv: Vec<f64>,
+    /// Specific heat owed to the particles by a node's limiter (energy the
+    /// limited acceleration did not turn into kinetic energy, per unit node
+    /// mass); meaningful only when `node_heat_active`.
+    pub node_heat: Vec<f64>,
+    /// Whether `node_heat` holds anything this step.
+    pub node_heat_active: bool,
     /// Cell mass `Σ m_p W_pc`.
     pub cell_mass: Vec<f64>,
     /// Cell internal energy `Σ m_p e_p W_pc`.
@@ -68,6 +74,8 @@ impl GridState {
             node_vl: n(),
             node_du: n(),
             node_dv: n(),
+            node_heat: n(),
+            node_heat_active: false,
             cell_mass: c(),
             cell_energy: c(),
             cell_volume: with_volume.then(c),

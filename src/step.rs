@@ -69,6 +69,8 @@ struct Scratch {
     /// Node field `|u^L − uⁿ|²` and its interpolation to particles.
     du2_nodes: Vec<f64>,
     du2: Vec<f64>,
+    /// Limiter heat interpolated to particles.
+    lheat: Vec<f64>,
     keep: Vec<bool>,
 }
 
@@ -436,6 +438,18 @@ impl Simulation {
                 &mut [&mut sc.du2],
             );
         }
+        // Heat owed by the grid solver's limiter: Σ_p m_p Σ_n W h_n = Σ_n m_n h_n.
+        let limiter_heat = s.node_heat_active;
+        if limiter_heat {
+            sc.lheat.resize(n, 0.0);
+            self.transfers.gather(
+                &self.grid,
+                Stagger::Node,
+                pos,
+                &[&s.node_heat],
+                &mut [&mut sc.lheat],
+            );
+        }
         // The cell's work goes to its particles: the pressure part either in
         // proportion to each particle's internal energy (`adiabatic`: every
         // particle of a cell changes e by the same factor, as in an adiabatic
@@ -485,6 +499,7 @@ impl Simulation {
         let adiabatic = self.energy_share == EnergyShare::Adiabatic;
         let (ul, vl, du, dv, de, dq) = (&sc.ul, &sc.vl, &sc.du, &sc.dv, &sc.de, &sc.dq);
         let du2 = &sc.du2;
+        let lheat = &sc.lheat;
         p.u.par_iter_mut()
             .zip(p.v.par_iter_mut())
             .zip(p.e.par_iter_mut())
@@ -494,6 +509,9 @@ impl Simulation {
                 *u = (1.0 - a) * (u0 + du[k]) + a * ul[k];
                 *v = (1.0 - a) * (v0 + dv[k]) + a * vl[k];
                 let mut gain = if adiabatic { de[k] * *e } else { de[k] } + dq[k];
+                if limiter_heat {
+                    gain += lheat[k];
+                }
                 if heat {
                     // The grid's kinetic energy gain minus the particle's:
                     // ½ Σ W |Δu_n|² + u·Δu − ½ (|u'|² − |u|²), never negative

@@ -8,7 +8,7 @@ use common::{error, run_scenario};
 /// R = ξ₀ (E t²/ρ)^{1/4} with ξ₀(1.4) = 1.00402 (cylindrical). The set-up
 /// departs from the point blast by its finite initial radius (0.05) and the
 /// ambient pressure 0.1 (post-shock pressure ~2 at t = 0.1), both of order a
-/// per cent. Measured: 7.5% at 64², 2.0% at 128², 0.3% at 256². We assert
+/// per cent. Measured: 6.3% at 64², 2.5% at 128², 0.3% at 256². We assert
 /// 5% at 128² and that the error falls from 64² to 128².
 #[test]
 fn shock_radius_approaches_sedov_taylor() {

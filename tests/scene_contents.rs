@@ -28,6 +28,9 @@ fn fixed_volumes_store_no_volume_or_deformation_gradient() {
     assert_eq!(names, ["volume0", "volume", "J"]);
     let sim = build(&["grid.nx=32", "volume.type=deformation_gradient"]);
     let names: Vec<_> = sim.particles.columns().map(|(n, _)| n).collect();
-    assert_eq!(names, ["volume0", "volume", "J_xx", "J_xy", "J_yx", "J_yy", "J_det"]);
+    assert_eq!(
+        names,
+        ["volume0", "volume", "J_xx", "J_xy", "J_yx", "J_yy", "J_det"]
+    );
     assert!(sim.state.cell_volume.is_some());
 }

@@ -43,7 +43,9 @@ pub struct ExplicitLagrangian {
     /// Vacuum-edge limiter (off at 0): a node whose mass is below this
     /// fraction of the mean mass of its four cells is accelerated as if it
     /// had that mass. Such nodes sit in the thin tail of a particle's kernel
-    /// at a vacuum edge, where `F/m` is unbounded; every use is counted.
+    /// at a vacuum edge, where `F/m` is unbounded; every use is counted. The
+    /// work the force did beyond the kinetic energy the node gained is given
+    /// to its particles as heat, so energy stays conserved.
     #[serde(default)]
     pub node_mass_floor: f64,
 }
@@ -322,8 +324,9 @@ impl GridSolverRuntime for ExplicitRuntime {
                     .par_chunks_mut(nxn)
                     .zip(self.impulse_y.par_chunks_mut(nxn)),
             )
+            .zip(s.node_heat.par_chunks_mut(nxn))
             .enumerate()
-            .map(|(j, ((ul, vl), (ix, iy)))| {
+            .map(|(j, (((ul, vl), (ix, iy)), heat))| {
                 let mut uses = 0u64;
                 if !cyn.contains(&j) {
                     return 0;
@@ -331,6 +334,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                 for i in cxn.clone() {
                     let k = j * nxn + i;
                     let m = mass[k];
+                    heat[i] = 0.0;
                     if m <= 0.0 {
                         ul[i] = 0.0;
                         vl[i] = 0.0;
@@ -338,6 +342,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                         iy[i] = 0.0;
                         continue;
                     }
+                    let m_node = m;
                     // Cells around node (i, j): (i-1, j-1), (i, j-1), (i-1, j), (i, j).
                     let c11 = j * nxc + i;
                     let c01 = c11 - 1;
@@ -367,13 +372,24 @@ impl GridSolverRuntime for ExplicitRuntime {
                     // The impulse of the force itself (not of a limited acceleration).
                     ix[i] = dt * a_x * m;
                     iy[i] = dt * a_y * m;
-                    ul[i] = u[k] + dt * a_x;
-                    vl[i] = v[k] + dt * a_y;
+                    let (dux, duy) = (dt * a_x, dt * a_y);
+                    ul[i] = u[k] + dux;
+                    vl[i] = v[k] + duy;
+                    if m > m_node {
+                        // The force did work ū·F Δt = m ū·Δu, the node gained
+                        // only m_node ū·Δu: owe the rest to its particles as heat.
+                        let ubar = (u[k] + 0.5 * dux, v[k] + 0.5 * duy);
+                        heat[i] = (m - m_node) * (ubar.0 * dux + ubar.1 * duy) / m_node;
+                    }
                 }
                 uses
             })
             .sum();
         self.limiter_uses += uses;
+        s.node_heat_active = uses > 0;
+        if s.node_heat_active {
+            grid.fill(Stagger::Node, &mut s.node_heat, None);
+        }
         grid.fill(Stagger::Node, &mut s.node_ul, Some(0));
         grid.fill(Stagger::Node, &mut s.node_vl, Some(1));
         for (((du, dv), (ul, vl)), (u, v)) in s
