@@ -20,9 +20,7 @@ fn density_at_end(n: usize, volume: &str) -> anyhow::Result<(Vec<f64>, f64)> {
     let mut sim = Simulation::new(&loaded.scenario)?;
     let t_end = loaded.scenario.time.t_end;
     let start = std::time::Instant::now();
-    while t_end - sim.time > 1e-12 {
-        sim.step(t_end)?;
-    }
+    sim.advance_to(t_end)?;
     sim.refresh_grid()?;
     Ok((
         sim.grid.interior(&sim.state.rho),

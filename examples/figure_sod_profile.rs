@@ -23,9 +23,7 @@ fn profile(n: usize, volume: &str, pressure: &str) -> anyhow::Result<(Vec<f64>, 
     let loaded = Scenario::load(&path, &sets)?;
     let mut sim = Simulation::new(&loaded.scenario)?;
     let t_end = loaded.scenario.time.t_end;
-    while t_end - sim.time > 1e-12 {
-        sim.step(t_end)?;
-    }
+    sim.advance_to(t_end)?;
     sim.refresh_grid()?;
     let g = &sim.grid;
     let rows = g.y.canonical(Stagger::Cell);

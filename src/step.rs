@@ -66,11 +66,9 @@ struct Scratch {
     dq: Vec<f64>,
     work: Vec<f64>,
     visc: Vec<f64>,
-    /// Node field `|u^L − uⁿ|²` and its interpolation to particles.
-    du2_nodes: Vec<f64>,
-    du2: Vec<f64>,
-    /// Limiter heat interpolated to particles.
-    lheat: Vec<f64>,
+    /// Node field of heat owed to particles, and its interpolation.
+    heat_nodes: Vec<f64>,
+    heat: Vec<f64>,
     keep: Vec<bool>,
 }
 
@@ -364,6 +362,14 @@ impl Simulation {
         Ok(dt)
     }
 
+    /// Steps until `t` (to within 1e-12 of it, relative).
+    pub fn advance_to(&mut self, t: f64) -> Result<(), SimulationError> {
+        while t - self.time > 1e-12 * t.abs().max(1e-300) {
+            self.step(t)?;
+        }
+        Ok(())
+    }
+
     /// Advances one step, not past `t_limit`. Returns the step size.
     pub fn step(&mut self, t_limit: f64) -> Result<f64, SimulationError> {
         self.refresh_grid()?; // 1, 2 (unless already current)
@@ -424,30 +430,30 @@ impl Simulation {
             &[&s.node_ul, &s.node_vl, &s.node_du, &s.node_dv],
             &mut [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv],
         );
+        // Heat per unit mass owed to the particles, as one node field:
+        // ½|Δu_n|² for the kinetic deficit (the particle's own part is added
+        // below) plus the grid solver's limiter heat h_n. Interpolated with
+        // the node weights, Σ_p m_p Σ_n W f_n = Σ_n m_n f_n: exact totals.
         let heat = self.heat_kinetic_deficit;
-        if heat {
-            sc.du2_nodes.clear();
-            sc.du2_nodes
-                .extend(s.node_du.iter().zip(&s.node_dv).map(|(a, b)| a * a + b * b));
-            sc.du2.resize(n, 0.0);
-            self.transfers.gather(
-                &self.grid,
-                Stagger::Node,
-                pos,
-                &[&sc.du2_nodes],
-                &mut [&mut sc.du2],
-            );
-        }
-        // Heat owed by the grid solver's limiter: Σ_p m_p Σ_n W h_n = Σ_n m_n h_n.
         let limiter_heat = s.node_heat_active;
-        if limiter_heat {
-            sc.lheat.resize(n, 0.0);
+        let extra_heat = heat || limiter_heat;
+        if extra_heat {
+            sc.heat_nodes.clear();
+            sc.heat_nodes.extend((0..s.node_du.len()).map(|k| {
+                let kinetic = if heat {
+                    0.5 * (s.node_du[k] * s.node_du[k] + s.node_dv[k] * s.node_dv[k])
+                } else {
+                    0.0
+                };
+                kinetic + if limiter_heat { s.node_heat[k] } else { 0.0 }
+            }));
+            sc.heat.resize(n, 0.0);
             self.transfers.gather(
                 &self.grid,
                 Stagger::Node,
                 pos,
-                &[&s.node_heat],
-                &mut [&mut sc.lheat],
+                &[&sc.heat_nodes],
+                &mut [&mut sc.heat],
             );
         }
         // The cell's work goes to its particles: the pressure part either in
@@ -498,8 +504,7 @@ impl Simulation {
         let a = self.pic_fraction;
         let adiabatic = self.energy_share == EnergyShare::Adiabatic;
         let (ul, vl, du, dv, de, dq) = (&sc.ul, &sc.vl, &sc.du, &sc.dv, &sc.de, &sc.dq);
-        let du2 = &sc.du2;
-        let lheat = &sc.lheat;
+        let heat_p = &sc.heat;
         p.u.par_iter_mut()
             .zip(p.v.par_iter_mut())
             .zip(p.e.par_iter_mut())
@@ -509,16 +514,15 @@ impl Simulation {
                 *u = (1.0 - a) * (u0 + du[k]) + a * ul[k];
                 *v = (1.0 - a) * (v0 + dv[k]) + a * vl[k];
                 let mut gain = if adiabatic { de[k] * *e } else { de[k] } + dq[k];
-                if limiter_heat {
-                    gain += lheat[k];
+                if extra_heat {
+                    gain += heat_p[k];
                 }
                 if heat {
-                    // The grid's kinetic energy gain minus the particle's:
-                    // ½ Σ W |Δu_n|² + u·Δu − ½ (|u'|² − |u|²), never negative
-                    // for pure FLIP (Jensen), summing to the grid's exactly.
-                    let grid_gain = 0.5 * du2[k] + u0 * du[k] + v0 * dv[k];
+                    // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu
+                    // minus the particle's own, never negative for pure FLIP
+                    // (Jensen), summing to the grid's exactly.
                     let own_gain = 0.5 * (*u * *u + *v * *v - u0 * u0 - v0 * v0);
-                    gain += grid_gain - own_gain;
+                    gain += u0 * du[k] + v0 * dv[k] - own_gain;
                 }
                 *e += gain;
             });

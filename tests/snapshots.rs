@@ -1,6 +1,9 @@
 //! insta snapshots (in `snapshots/`) of the summary of every shipped
 //! scenario at a small resolution, floats to 5 significant digits, without
-//! the fields that depend on the machine's speed.
+//! the fields that depend on the machine's speed. Values below 1e-12 in
+//! magnitude (round-off conservation errors, whose digits change with any
+//! reordering of floating-point sums) are written as 0; the physics tests
+//! assert them.
 
 mod common;
 
@@ -8,7 +11,11 @@ fn round(v: &serde_json::Value) -> serde_json::Value {
     match v {
         serde_json::Value::Number(n) if n.is_f64() => {
             let x = n.as_f64().unwrap();
-            let r: f64 = format!("{x:.4e}").parse().unwrap();
+            let r: f64 = if x.abs() < 1e-12 {
+                0.0
+            } else {
+                format!("{x:.4e}").parse().unwrap()
+            };
             serde_json::json!(r)
         }
         serde_json::Value::Object(m) => {
