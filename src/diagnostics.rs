@@ -74,18 +74,54 @@ pub fn conservation(sim: &Simulation, initial: &Totals) -> Conservation {
     }
 }
 
-/// Smallest density and pressure over the cells that hold mass.
-pub fn grid_minima(sim: &Simulation) -> (f64, f64) {
+/// Extremes of the grid state over the cells that hold mass.
+#[derive(Debug, Clone, Copy)]
+pub struct GridMinima {
+    /// Smallest density.
+    pub density: f64,
+    /// Smallest pressure.
+    pub pressure: f64,
+    /// Smallest projected particle volume over cell area, `Σ V_p W / ΔV`,
+    /// among cells that hold mass (only with a volume update): how empty the
+    /// emptiest occupied cell is. A value far below 1 inside the gas is a void
+    /// the particles opened (see docs/findings.md on the contact).
+    pub cell_fill: Option<f64>,
+}
+
+impl GridMinima {
+    /// The smaller of two sets of minima.
+    pub fn min(self, o: GridMinima) -> GridMinima {
+        GridMinima {
+            density: self.density.min(o.density),
+            pressure: self.pressure.min(o.pressure),
+            cell_fill: match (self.cell_fill, o.cell_fill) {
+                (Some(a), Some(b)) => Some(a.min(b)),
+                (a, b) => a.or(b),
+            },
+        }
+    }
+}
+
+/// Smallest density, pressure and cell fill over the cells that hold mass.
+pub fn grid_minima(sim: &Simulation) -> GridMinima {
     let (g, s) = (&sim.grid, &sim.state);
-    let (mut rmin, mut pmin) = (f64::INFINITY, f64::INFINITY);
+    let area = g.cell_area();
+    let (mut rmin, mut pmin, mut fmin) = (f64::INFINITY, f64::INFINITY, f64::INFINITY);
     for j in g.y.canonical(Stagger::Cell) {
         for i in g.x.canonical(Stagger::Cell) {
             let k = g.index(Stagger::Cell, i, j);
             if s.cell_mass[k] > 0.0 {
                 rmin = rmin.min(s.rho[k]);
                 pmin = pmin.min(s.p[k]);
+                if let Some(v) = &s.cell_volume {
+                    fmin = fmin.min(v[k] / area);
+                }
             }
         }
     }
-    (rmin, pmin)
+    GridMinima {
+        density: rmin,
+        pressure: pmin,
+        cell_fill: s.cell_volume.as_ref().map(|_| fmin),
+    }
 }

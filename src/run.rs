@@ -72,6 +72,10 @@ pub struct Health {
     pub min_density: f64,
     /// Smallest cell pressure seen.
     pub min_pressure: f64,
+    /// Smallest `Σ V_p W / ΔV` of a cell holding mass (with a volume update):
+    /// how far the particles opened a void.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_cell_fill: Option<f64>,
     /// Total floor uses.
     pub floors_used: u64,
     /// Floor uses by kind.
@@ -366,7 +370,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
         fields: PvdCollection::new(),
         particles: PvdCollection::new(),
     };
-    let (mut min_rho, mut min_p) = grid_minima(&sim);
+    let mut minima = grid_minima(&sim);
     let mut rows = Vec::new();
     let started = Instant::now();
     if opts.snapshots {
@@ -417,9 +421,8 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             }
         };
         particle_steps += n;
-        let (r, p) = grid_minima(&sim);
-        min_rho = min_rho.min(r);
-        min_p = min_p.min(p);
+        let now = grid_minima(&sim);
+        minima = minima.min(now);
         sim.observe();
         let done = t_end - sim.time <= eps;
         if sim.step % out.history_every == 0 || done {
@@ -433,8 +436,8 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
                     - sim.outflowed.boundary_work
                     - initial.energy())
                     / initial.energy(),
-                min_density: r,
-                min_pressure: p,
+                min_density: now.density,
+                min_pressure: now.pressure,
                 wall: started.elapsed().as_secs_f64(),
             });
         }
@@ -443,6 +446,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
                 failure = Some(e);
                 break;
             }
+            minima = minima.min(grid_minima(&sim));
             if opts.snapshots {
                 snaps.write(&sim, scn)?;
             }
@@ -459,8 +463,9 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     }
     bar.finish_and_clear();
     if failure.is_none() {
-        if let Err(e) = sim.refresh_grid() {
-            failure = Some(e);
+        match sim.refresh_grid() {
+            Ok(()) => minima = minima.min(grid_minima(&sim)),
+            Err(e) => failure = Some(e),
         }
     }
     let errors = if failure.is_none() {
@@ -498,8 +503,9 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
         cell_steps_per_second: sim.step as f64 * sim.grid.cells() as f64 / step_seconds.max(1e-12),
         conservation: conservation(&sim, &initial),
         health: Health {
-            min_density: min_rho,
-            min_pressure: min_p,
+            min_density: minima.density,
+            min_pressure: minima.pressure,
+            min_cell_fill: minima.cell_fill,
             floors_used: sim.floor_counts.total(),
             floors: sim.floor_counts,
             limiters_used: sim.limiter_uses(),

@@ -67,3 +67,23 @@ fn sod_converges_from_256_to_512_cells() {
         );
     }
 }
+
+/// Why the seed paper's volume-normalised pressure fails at Sod's contact:
+/// the density `Σ m W / Σ V W` does not see a void, so nothing closes one,
+/// and the particles open a gap at the contact. Measured at 256 cells, the
+/// emptiest occupied cell holds 0.6% of its area in particle volume with the
+/// paper's pressure, 61% with the energy pressure (which sees the missing
+/// mass). We assert < 5% and > 40%.
+#[test]
+fn volume_normalised_pressure_opens_a_void_at_the_contact() {
+    let fill = |pressure: &str| {
+        let set = format!("grid_solver.pressure={pressure}");
+        let s = run_scenario("sod.json", &["grid.nx=256", &set]);
+        s.health
+            .min_cell_fill
+            .expect("a volume update reports the cell fill")
+    };
+    let (paper, energy) = (fill("density"), fill("energy"));
+    assert!(paper < 0.05, "paper's pressure: min fill {paper}");
+    assert!(energy > 0.4, "energy pressure: min fill {energy}");
+}
