@@ -5,21 +5,22 @@ mod common;
 use common::{error, run_scenario};
 
 /// The problem solves Landau–Miles for its own parameters (σ = 5.5696 for
-/// ρ 1/2, ΔU = 1, p = 2.5, γ = 5/3, k = 4π) and fits ln A(t) over
-/// t ∈ [0.4, 0.8], after the seed has relaxed onto the eigenmode and before
-/// saturation. Measured at 128²: 9.2% below theory (the finite-resolution
-/// shear layer grows slower than a vortex sheet); the bound is 10%.
+/// ρ 1/2, ΔU = 1, p = 2.5, γ = 5/3, k = 4π) and fits ln A(t) over the linear
+/// phase, from A = 2 A(0) (the seed has relaxed onto the eigenmode) to
+/// A = 6 A(0) (onset of saturation). Measured: 12.3% below theory at 64²,
+/// 5.8% at 128² (the finite-width numerical shear layer grows more slowly than
+/// a vortex sheet, less so as it thins). The bound is 10% at 128²; we
+/// also require the error to fall with resolution.
 #[test]
 fn growth_rate_matches_vortex_sheet_theory() {
-    let s = run_scenario(
-        "kelvin_helmholtz.json",
-        &[
-            "grid.nx=128",
-            "grid.ny=128",
-            "time.t_end=0.8",
-            "output.every=0",
-        ],
-    );
+    let run = |n: &str| {
+        let (nx, ny) = (format!("grid.nx={n}"), format!("grid.ny={n}"));
+        run_scenario(
+            "kelvin_helmholtz.json",
+            &[&nx, &ny, "time.t_end=0.8", "output.every=0"],
+        )
+    };
+    let (coarse, s) = (run("64"), run("128"));
     let theory = error(&s, "growth_rate_theory");
     assert!((theory - 5.5696).abs() < 1e-3, "theory {theory}");
     let rel = error(&s, "growth_rate_rel_error");
@@ -28,6 +29,17 @@ fn growth_rate_matches_vortex_sheet_theory() {
         "growth rate {} vs {theory}: {rel}",
         error(&s, "growth_rate")
     );
+    assert!(
+        rel < error(&coarse, "growth_rate_rel_error"),
+        "error does not fall with resolution"
+    );
+    // The fit span lies inside the linear phase measured at 128²: the local
+    // rate peaks near t = 0.5 and falls after t ≈ 0.6.
+    let (t0, t1) = (
+        error(&s, "growth_rate_fit_start"),
+        error(&s, "growth_rate_fit_end"),
+    );
+    assert!(0.3 < t0 && t0 < t1 && t1 < 0.65, "fit span [{t0}, {t1}]");
     assert!(s.conservation.mass_rel < 1e-13);
     // Periodic box, adjoint force and work, kinetic deficit returned as heat:
     // total energy to round-off.

@@ -7,7 +7,11 @@
 //! Measurement: after every step the mass-weighted Fourier amplitude of `v_y`
 //! at the seeded wavenumber is taken over the particles of each half of the
 //! box (one interface each); their rms, `A(t)`, is fitted as `ln A = a + σ t`
-//! by least squares over `fit_window`.
+//! by least squares over the linear phase: the part of `fit_window` where `A`
+//! has grown from `fit_growth[0]` to `fit_growth[1]` times its initial value
+//! (default 2 to 6: after the seed, which is not the eigenmode, has relaxed;
+//! before saturation, whose onset at 128² is near 6×, where the local rate
+//! starts to fall).
 
 use crate::error::ScenarioError;
 use crate::exact::vortex_sheet::VortexSheet;
@@ -48,9 +52,16 @@ pub struct KelvinHelmholtz {
     /// Gaussian half-width of the seed around each interface (box-height fraction).
     #[serde(default = "d_width")]
     pub seed_width: f64,
-    /// Time window `[t0, t1]` of the growth-rate fit.
+    /// Time window `[t0, t1]` within which the growth rate is fitted.
     #[serde(default = "d_window")]
     pub fit_window: [f64; 2],
+    /// Growth factors `[g0, g1]` of `A(t)/A(0)` that bound the fit.
+    #[serde(default = "d_growth")]
+    pub fit_growth: [f64; 2],
+}
+
+fn d_growth() -> [f64; 2] {
+    [2.0, 6.0]
 }
 
 fn d_rho_out() -> f64 {
@@ -81,7 +92,7 @@ fn d_width() -> f64 {
     0.05
 }
 fn d_window() -> [f64; 2] {
-    [0.4, 0.8]
+    [0.0, 0.8]
 }
 
 #[typetag::serde(name = "kelvin_helmholtz")]
@@ -144,6 +155,14 @@ impl Problem for KelvinHelmholtz {
                 "give 0 ≤ t0 < t1 ≤ time.t_end",
             ));
         }
+        let [g0, g1] = self.fit_growth;
+        if !(g0.is_finite() && g1.is_finite() && 1.0 <= g0 && g0 < g1) {
+            return Err(ScenarioError::invalid(
+                "problem.fit_growth",
+                format!("is [{g0}, {g1}]"),
+                "give growth factors 1 ≤ g0 < g1, e.g. [2, 6]",
+            ));
+        }
         let k = 2.0 * PI * self.mode as f64 / ctx.grid.x.length();
         let sheet = VortexSheet {
             k,
@@ -178,7 +197,7 @@ register_plugin!(
     Problem,
     "kelvin_helmholtz",
     "shear band with a seeded mode; errors: linear growth rate vs the compressible vortex sheet (Landau-Miles)",
-    r#"{"type": "kelvin_helmholtz", "amplitude": 0.01, "mode": 2, "fit_window": [0.4, 0.8]}"#
+    r#"{"type": "kelvin_helmholtz", "amplitude": 0.01, "mode": 2, "fit_window": [0.0, 0.8], "fit_growth": [2.0, 6.0]}"#
 );
 
 #[derive(Debug)]
@@ -209,9 +228,24 @@ impl KhRuntime {
         ((amp(acc[0]).powi(2) + amp(acc[1]).powi(2)) / 2.0).sqrt()
     }
 
-    /// Least-squares slope of ln A over the fit window.
-    fn growth_rate(&self) -> f64 {
+    /// The fit's time span: inside `fit_window`, from the first time `A`
+    /// reaches `g0 A(0)` to the first time it reaches `g1 A(0)`.
+    fn fit_span(&self) -> (f64, f64) {
         let [t0, t1] = self.cfg.fit_window;
+        let [g0, g1] = self.cfg.fit_growth;
+        let a0 = self.series.first().map_or(0.0, |s| s.1);
+        let first = |g: f64| {
+            self.series
+                .iter()
+                .find(|(t, a)| *t >= t0 && *a >= g * a0)
+                .map_or(t1, |s| s.0)
+        };
+        (first(g0).max(t0), first(g1).min(t1))
+    }
+
+    /// Least-squares slope of ln A over the fit span.
+    fn growth_rate(&self) -> f64 {
+        let (t0, t1) = self.fit_span();
         let pts: Vec<(f64, f64)> = self
             .series
             .iter()
@@ -256,7 +290,10 @@ impl ProblemRuntime for KhRuntime {
 
     fn errors(&self, _obs: &Observation) -> BTreeMap<String, f64> {
         let rate = self.growth_rate();
+        let (t0, t1) = self.fit_span();
         BTreeMap::from([
+            ("growth_rate_fit_start".to_string(), t0),
+            ("growth_rate_fit_end".to_string(), t1),
             ("growth_rate".to_string(), rate),
             ("growth_rate_theory".to_string(), self.theory),
             (
