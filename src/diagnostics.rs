@@ -47,7 +47,8 @@ pub fn totals(sim: &Simulation) -> Totals {
 pub struct Conservation {
     /// `|M + M_out − M₀| / M₀`.
     pub mass_rel: f64,
-    /// `|E + E_out − W_b − E₀| / E₀` (kinetic + internal). `W_b`, the work
+    /// `|E + E_out − W_b − E_floor − E₀| / E₀` (kinetic + internal; `E_floor`
+    /// the energy an energy floor added, reported in `health.floors`). `W_b`, the work
     /// done through open sides, is measured as the grid's net energy change in
     /// each Lagrangian phase (zero to round-off wherever force and work are
     /// adjoint), so with outflow sides this checks the particle–grid transfers
@@ -67,7 +68,9 @@ pub fn conservation(sim: &Simulation, initial: &Totals) -> Conservation {
     let o = &sim.outflowed;
     Conservation {
         mass_rel: ((t.mass + o.mass) - initial.mass).abs() / initial.mass,
-        energy_rel: ((t.energy() + o.energy - o.boundary_work) - initial.energy()).abs()
+        energy_rel: ((t.energy() + o.energy - o.boundary_work - sim.floor_counts.energy_added)
+            - initial.energy())
+        .abs()
             / initial.energy().abs(),
         momentum_abs: ((t.momentum_x + o.momentum_x) - initial.momentum_x)
             .hypot((t.momentum_y + o.momentum_y) - initial.momentum_y),

@@ -200,7 +200,10 @@ pub trait Problem: Send + Sync + Debug {
 pub trait ProblemRuntime: Send + Sync + Debug {
     /// Initial state at `(x, y)`.
     fn initial_state(&self, x: f64, y: f64) -> FluidState;
-    /// Called after every step (for time series such as a growth rate).
+    /// Called once before the first step and after every step (for time
+    /// series such as a growth rate). The particles and time are current;
+    /// `obs.state` is the grid projection the step started from (a fresh one
+    /// costs a deposit: project it yourself from the particles if you need it).
     fn observe(&mut self, _obs: &Observation) {}
     /// The problem's own error measures at the end of the run, against its
     /// exact or reference solution (empty when it has none).

@@ -373,6 +373,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     let mut minima = grid_minima(&sim);
     let mut rows = Vec::new();
     let started = Instant::now();
+    sim.observe();
     if opts.snapshots {
         snaps.write(&sim, scn)?;
     }
@@ -476,7 +477,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     let warnings = errors
         .iter()
         .filter(|(_, v)| !v.is_finite())
-        .map(|(k, v)| format!("error measure `{k}` is {v}: the problem could not compute it (for a fitted rate, check that its window lies inside the run)"))
+        .map(|(k, v)| format!("error measure `{k}` is {v}: the problem could not compute it (for a fitted rate, check that its fit_window and fit_growth are reached within the run)"))
         .collect();
     let summary = Summary {
         warnings,

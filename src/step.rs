@@ -372,6 +372,14 @@ impl Simulation {
 
     /// Advances one step, not past `t_limit`. Returns the step size.
     pub fn step(&mut self, t_limit: f64) -> Result<f64, SimulationError> {
+        if self.particles.is_empty() {
+            return Err(self.fail(
+                "the whole domain".into(),
+                "particles",
+                0.0,
+                "every particle left through the outflow sides: end the run earlier or close the boundaries",
+            ));
+        }
         self.refresh_grid()?; // 1, 2 (unless already current)
         self.grid_current = false;
         let t0 = Instant::now();
@@ -528,7 +536,10 @@ impl Simulation {
             });
         let floor = self.floors.and_then(|f| f.specific_energy).unwrap_or(0.0);
         let healthy = |p: &Particles, k: usize| {
-            p.e[k] > floor && p.e[k].is_finite() && p.u[k].is_finite() && p.v[k].is_finite()
+            (p.e[k] > 0.0 && p.e[k] >= floor)
+                && p.e[k].is_finite()
+                && p.u[k].is_finite()
+                && p.v[k].is_finite()
         };
         let mut bad = (0..n).into_par_iter().find_first(|&k| !healthy(p, k));
         if bad.is_some() && floor > 0.0 {

@@ -886,3 +886,23 @@ fn non_positive_energy_floor_is_rejected() {
         "negative floor",
     );
 }
+
+#[test]
+fn shock_tube_wall_beside_moving_gas_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/einfeldt.json"),
+    )
+    .unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["boundaries"]["left"] = "wall".into();
+    v["boundaries"]["right"] = "wall".into();
+    let path = write_value(&tmp, "einfeldt_walls.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["boundaries.left", "moves"],
+        "walls beside moving gas",
+    );
+}

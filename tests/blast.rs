@@ -36,10 +36,10 @@ fn shock_radius_approaches_sedov_taylor() {
         assert_eq!(s.health.floors_used, 0);
         // The vacuum-edge limiter acts (in the evacuated centre) and is counted.
         assert!(s.health.limiters_used > 0);
-        // Walls: force and work adjoint; the limiter alone breaks energy
-        // conservation, measured 3.7e-3 at 128².
+        // Walls: force and work adjoint, the kinetic deficit and the limiter's
+        // unconverted work returned as heat: round-off (measured 1e-14).
         assert!(
-            s.conservation.energy_rel < 1e-2,
+            s.conservation.energy_rel < 1e-12,
             "energy {}",
             s.conservation.energy_rel
         );

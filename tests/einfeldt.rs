@@ -6,12 +6,11 @@ use common::{error, run_scenario};
 
 /// The exact density falls to ~1e-2 in the centre, where equal-volume
 /// particles of the initial lattice spread to one per several cells. Measured
-/// at 256 cells: density L1 4.6e-2 with the shipped set-up (the seed paper's
-/// volume-normalised pressure, deformation gradient), 1.7e-2 when the flow
-/// uses the classic energy pressure and the volume update only normalises the
-/// reported density (isolated particles then still report their own
-/// `m/V`), 4.7e-2 with fixed volumes. We assert 0.06 and 0.025. Neither
-/// converges past 256 cells: see docs/findings.md.
+/// at 256 cells: density L1 1.7e-2 with the shipped set-up (energy pressure;
+/// the deformation-gradient update only normalises the reported density, and
+/// isolated particles then report their own `m/V`), 4.6e-2 with the seed
+/// paper's volume-normalised pressure, 4.6e-2 with fixed volumes. We assert
+/// 0.025 and 0.06. See docs/findings.md for resolution.
 #[test]
 fn near_vacuum_rarefaction_stays_positive() {
     for (pressure, bound) in [("density", 0.06), ("energy", 0.025)] {
@@ -22,10 +21,11 @@ fn near_vacuum_rarefaction_stays_positive() {
         assert!(s.health.min_density > 0.0 && s.health.min_pressure > 0.0);
         assert_eq!(s.health.floors_used, 0);
         assert!(s.conservation.mass_rel < 1e-13);
-        // Counting the outflow sides' pressure work, only the vacuum-edge
-        // limiter breaks energy conservation: measured 1.4e-4 to 1.5e-3.
+        // Counting the outflow sides' pressure work and the limiter's heat,
+        // energy is conserved to round-off (measured 3e-16 to 2e-15).
+        assert!(s.health.limiters_used > 0);
         assert!(
-            s.conservation.energy_rel < 5e-3,
+            s.conservation.energy_rel < 1e-12,
             "{pressure}: energy {}",
             s.conservation.energy_rel
         );

@@ -32,10 +32,12 @@ fn sod_density_error_at_256_cells() {
             "{volume}: mass {}",
             s.conservation.mass_rel
         );
-        // Energy is not exactly conserved by FLIP transfers; it is reported,
-        // and for Sod stays below 1e-3 (measured 2.7e-4 to 2.9e-4).
+        // Energy: force and work are adjoint and the kinetic energy the FLIP
+        // increments drop is returned as heat (particles.heat_kinetic_deficit,
+        // default), so the total holds to round-off (measured 2e-15; classic
+        // FLIP without the heat loses 2.9e-4).
         assert!(
-            s.conservation.energy_rel < 1e-3,
+            s.conservation.energy_rel < 1e-12,
             "{volume}: energy {}",
             s.conservation.energy_rel
         );

@@ -44,8 +44,11 @@ pub struct ExplicitLagrangian {
     /// fraction of the mean mass of its four cells is accelerated as if it
     /// had that mass. Such nodes sit in the thin tail of a particle's kernel
     /// at a vacuum edge, where `F/m` is unbounded; every use is counted. The
-    /// work the force did beyond the kinetic energy the node gained is given
-    /// to its particles as heat, so energy stays conserved.
+    /// difference between the force's work and the kinetic energy the node
+    /// gained, `(m_eff − m) ū·Δu`, is given to its particles as heat, so
+    /// energy stays conserved. It is negative where the node decelerates
+    /// (about a third of the uses in the shipped blast), and a large floor
+    /// (0.9 or more in the blast) can then drive a particle's energy negative.
     #[serde(default)]
     pub node_mass_floor: f64,
 }

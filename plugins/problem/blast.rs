@@ -83,6 +83,16 @@ impl Problem for Blast {
                 (x - cx).hypot(y - cy) < self.radius
             })
             .count();
+        if inside == 0 {
+            return Err(ScenarioError::invalid(
+                "problem.radius",
+                format!(
+                    "is {}: no particle of the lattice lies inside the disc",
+                    self.radius
+                ),
+                "use a larger radius or more particles per cell",
+            ));
+        }
         let area = inside as f64 * hx * hy;
         let p_in = self.p_ambient + (ctx.gamma - 1.0) * self.energy / area;
         Ok(Box::new(BlastRuntime {

@@ -75,22 +75,30 @@ impl Problem for ShockTube {
         let speeds = exact.wave_speeds();
         let slowest = speeds.iter().copied().fold(0.0, f64::min);
         let fastest = speeds.iter().copied().fold(0.0, f64::max);
-        for (side, wall, reached) in [
+        let sides = [
             (
                 "left",
                 g.x.lower == Boundary::Wall,
+                self.left.u != 0.0,
                 self.x0 + slowest * ctx.t_end <= g.x.lo,
             ),
             (
                 "right",
                 g.x.upper == Boundary::Wall,
+                self.right.u != 0.0,
                 self.x0 + fastest * ctx.t_end >= g.x.hi(),
             ),
-        ] {
-            if wall && reached {
+        ];
+        for (side, wall, moving, reached) in sides {
+            if wall && (moving || reached) {
+                let problem = if moving {
+                    "is a wall that the gas beside it moves against or away from, which starts a wave of its own at t = 0"
+                } else {
+                    "is a wall that the waves reach before t_end, after which the exact solution no longer applies"
+                };
                 return Err(ScenarioError::invalid(
                     format!("boundaries.{side}"),
-                    "is a wall that the waves reach before t_end, after which the exact solution no longer applies",
+                    problem,
                     "use outflow boundaries in x, a longer tube, or an earlier t_end",
                 ));
             }
