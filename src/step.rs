@@ -257,29 +257,22 @@ impl Simulation {
             &mut [&mut s.node_mass, &mut s.node_u, &mut s.node_v],
             &mut self.deposit_ws,
         );
-        let vol_col = self.volume.as_ref().map(|v| v.volume_column());
-        match (vol_col, s.cell_volume.as_mut()) {
-            (Some(c), Some(cv)) => self.transfers.deposit(
-                &self.grid,
-                Stagger::Cell,
-                pos,
-                &[
-                    Source::plain(&p.m),
-                    Source::scaled(&p.e, &p.m),
-                    Source::plain(p.column(c)),
-                ],
-                &mut [&mut s.cell_mass, &mut s.cell_energy, cv],
-                &mut self.deposit_ws,
-            ),
-            _ => self.transfers.deposit(
-                &self.grid,
-                Stagger::Cell,
-                pos,
-                &[Source::plain(&p.m), Source::scaled(&p.e, &p.m)],
-                &mut [&mut s.cell_mass, &mut s.cell_energy],
-                &mut self.deposit_ws,
-            ),
+        // Cells: mass and internal energy, and the particle volume when a
+        // volume update keeps one.
+        let mut sources = vec![Source::plain(&p.m), Source::scaled(&p.e, &p.m)];
+        let mut outs: Vec<&mut [f64]> = vec![&mut s.cell_mass, &mut s.cell_energy];
+        if let (Some(v), Some(cv)) = (self.volume.as_ref(), s.cell_volume.as_mut()) {
+            sources.push(Source::plain(p.column(v.volume_column())));
+            outs.push(cv);
         }
+        self.transfers.deposit(
+            &self.grid,
+            Stagger::Cell,
+            pos,
+            &sources,
+            &mut outs,
+            &mut self.deposit_ws,
+        );
         let g = &self.grid;
         g.fold(Stagger::Node, &mut s.node_mass, None);
         g.fold(Stagger::Node, &mut s.node_u, Some(0));

@@ -410,7 +410,8 @@ impl GridSolverRuntime for ExplicitRuntime {
         // split into its pressure and viscous parts.
         let cxc = grid.x.canonical(Stagger::Cell);
         let cyc = grid.y.canonical(Stagger::Cell);
-        let (u, v, ul, vl) = (&s.node_u, &s.node_v, &s.node_ul, &s.node_vl);
+        // D(uⁿ) is `div`, computed by stable_dt from the same node velocities.
+        let (ul, vl) = (&s.node_ul, &s.node_vl);
         s.cell_work_p
             .par_chunks_mut(nxc)
             .zip(s.cell_work_q.par_chunks_mut(nxc))
@@ -422,9 +423,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                 }
                 for i in cxc.clone() {
                     let k = j * nxc + i;
-                    let d = 0.5
-                        * (divergence(u, v, nxn, i, j, hx, hy)
-                            + divergence(ul, vl, nxn, i, j, hx, hy));
+                    let d = 0.5 * (div[k] + divergence(ul, vl, nxn, i, j, hx, hy));
                     dv[i] = d;
                     wp[i] = -dt * area * pcell[k] * d;
                     wq[i] = -dt * (ptot[k] - area * pcell[k]) * d;
