@@ -1,6 +1,7 @@
 //! Whole-step throughput: 256² cells, 4 particles per cell, quadratic
-//! B-spline, deformation-gradient volume (the Kelvin–Helmholtz scene), plus
-//! the per-phase split printed once. Run with `cargo bench --bench step`.
+//! B-spline, deformation-gradient volume: the Kelvin–Helmholtz scene
+//! (hydrodynamics) and the Orszag–Tang scene with each magnetic strategy;
+//! the per-phase split printed once each. Run with `cargo bench --bench step`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use flipmhd::scenario::Scenario;
@@ -20,6 +21,51 @@ fn scene(n: usize, volume: &str) -> Simulation {
     Simulation::new(&loaded.scenario).expect("builds")
 }
 
+fn mhd_scene(n: usize, strategy: &str) -> Simulation {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenarios/orszag_tang.json");
+    let sets = vec![
+        format!("grid.nx={n}"),
+        format!("grid.ny={n}"),
+        format!("magnetic={{\"type\": \"{strategy}\"}}"),
+        "time.t_end=100".to_string(),
+    ];
+    let loaded = Scenario::load(&path, &sets).expect("scenario");
+    Simulation::new(&loaded.scenario).expect("builds")
+}
+
+fn print_phases(label: &str, sim: &Simulation) {
+    let p = sim.phases;
+    let total = p.p2g + p.magnetic + p.grid_solve + p.g2p + p.volume + p.push;
+    eprintln!(
+        "phases ({label}): p2g {:.1}%, magnetic {:.1}%, grid solve {:.1}%, g2p {:.1}%, volume {:.1}%, push {:.1}%",
+        100.0 * p.p2g / total,
+        100.0 * p.magnetic / total,
+        100.0 * p.grid_solve / total,
+        100.0 * p.g2p / total,
+        100.0 * p.volume / total,
+        100.0 * p.push / total
+    );
+}
+
+fn whole_step_mhd(c: &mut Criterion) {
+    let mut group = c.benchmark_group("whole_step_mhd");
+    group.sample_size(10);
+    for strategy in [
+        "vector_potential_moving_grid",
+        "particle_vector_potential",
+        "projection_poisson",
+        "uncleaned",
+    ] {
+        let mut sim = mhd_scene(256, strategy);
+        group.throughput(Throughput::Elements(sim.particles.len() as u64));
+        group.bench_function(format!("orszag_tang_256x256_ppc4_{strategy}"), |b| {
+            b.iter(|| sim.step(1e9).expect("step"))
+        });
+        print_phases(strategy, &sim);
+    }
+    group.finish();
+}
+
 fn whole_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("whole_step");
     group.sample_size(20);
@@ -29,19 +75,10 @@ fn whole_step(c: &mut Criterion) {
         group.bench_function(format!("256x256_ppc4_quadratic_{volume}"), |b| {
             b.iter(|| sim.step(1e9).expect("step"))
         });
-        let p = sim.phases;
-        let total = p.p2g + p.magnetic + p.grid_solve + p.g2p + p.volume + p.push;
-        eprintln!(
-            "phases ({volume}): p2g {:.1}%, grid solve {:.1}%, g2p {:.1}%, volume {:.1}%, push {:.1}%",
-            100.0 * p.p2g / total,
-            100.0 * p.grid_solve / total,
-            100.0 * p.g2p / total,
-            100.0 * p.volume / total,
-            100.0 * p.push / total
-        );
+        print_phases(volume, &sim);
     }
     group.finish();
 }
 
-criterion_group!(benches, whole_step);
+criterion_group!(benches, whole_step, whole_step_mhd);
 criterion_main!(benches);

@@ -3,5 +3,6 @@
 pub mod grid_solver;
 pub mod kernel;
 pub mod magnetic;
+pub mod poisson;
 pub mod problem;
 pub mod volume;

@@ -17,12 +17,16 @@ pub struct Totals {
     pub kinetic: f64,
     /// Internal energy.
     pub internal: f64,
+    /// Magnetic energy `Σ ΔV B²/2` of the grid field (0 in a hydrodynamic
+    /// scene); the field of the last projection, so call
+    /// [`Simulation::refresh_grid`] first for the current one.
+    pub magnetic: f64,
 }
 
 impl Totals {
-    /// Kinetic plus internal.
+    /// Kinetic plus internal plus magnetic.
     pub fn energy(&self) -> f64 {
-        self.kinetic + self.internal
+        self.kinetic + self.internal + self.magnetic
     }
 }
 
@@ -38,6 +42,9 @@ pub fn totals(sim: &Simulation) -> Totals {
         t.kinetic += 0.5 * m * (p.u[k] * p.u[k] + p.v[k] * p.v[k]);
         t.internal += m * p.e[k];
     }
+    if let Some(b) = &sim.state.magnetic {
+        t.magnetic = crate::mhd::magnetic_energy(&sim.grid, b);
+    }
     t
 }
 
@@ -47,7 +54,10 @@ pub fn totals(sim: &Simulation) -> Totals {
 pub struct Conservation {
     /// `|M + M_out − M₀| / M₀`.
     pub mass_rel: f64,
-    /// `|E + E_out − W_b − E_floor − E₀| / E₀` (kinetic + internal; `E_floor`
+    /// `|E + E_out − W_b − E_floor − E₀| / E₀` (kinetic + internal +
+    /// magnetic; in a magnetic scene the field's energy follows the field
+    /// strategy, not an adjoint of the Lorentz force, so this is a
+    /// truncation-error measure there, not round-off; `E_floor`
     /// the energy an energy floor added, reported in `health.floors`). `W_b`, the work
     /// done through open sides, is measured as the grid's net energy change in
     /// each Lagrangian phase (zero to round-off wherever force and work are

@@ -9,10 +9,12 @@
 //! writes its outputs.
 #![warn(missing_docs)]
 
+pub mod compare;
 pub mod diagnostics;
 pub mod error;
 pub mod exact;
 pub mod grid;
+pub mod mhd;
 pub mod output;
 pub mod particles;
 pub mod plugin;

@@ -46,6 +46,26 @@ enum Command {
         #[arg(long = "set", value_name = "PATH=VALUE")]
         set: Vec<String>,
     },
+    /// Run one scenario with several plugin choices or values side by side
+    /// and write a table (comparison.md, .csv, .json).
+    Compare {
+        /// Scenario file (JSON).
+        scenario: PathBuf,
+        /// What to vary: KEY=V1,V2,... (repeatable; every combination runs).
+        /// A bare name for a family (magnetic, volume, kernel, grid_solver)
+        /// selects that plugin with its defaults.
+        #[arg(long = "vary", value_name = "KEY=V1,V2,...", required = true)]
+        vary: Vec<String>,
+        /// Override a scenario value in every run (repeatable).
+        #[arg(long = "set", value_name = "PATH=VALUE")]
+        set: Vec<String>,
+        /// Output directory (default runs/compare_<scenario name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads per run (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
     /// List every registered plugin by family.
     Plugins {
         /// Machine-readable output.
@@ -105,6 +125,48 @@ fn real_main() -> anyhow::Result<()> {
                 println!("  {k} = {v:.6e}");
             }
             println!("  outputs in {}", opts.out_dir.display());
+        }
+        Command::Compare {
+            scenario,
+            vary,
+            set,
+            out,
+            threads,
+        } => {
+            if threads == Some(0) {
+                anyhow::bail!("--threads 0: give at least one thread");
+            }
+            let vary = vary
+                .iter()
+                .map(|v| flipmhd::compare::Variation::parse(v))
+                .collect::<Result<Vec<_>, _>>()?;
+            let base = Scenario::load(&scenario, &set)?;
+            let out_dir = out.unwrap_or_else(|| {
+                PathBuf::from("runs").join(format!("compare_{}", base.scenario.name))
+            });
+            let command = std::iter::once("flipmhd".to_string())
+                .chain(std::env::args().skip(1).map(|a| {
+                    if a.contains([' ', '{', '"']) {
+                        format!("'{a}'")
+                    } else {
+                        a
+                    }
+                }))
+                .collect::<Vec<_>>()
+                .join(" ");
+            let opts = flipmhd::compare::CompareOptions {
+                out_dir: out_dir.clone(),
+                threads,
+                sets: set,
+                command: command.clone(),
+            };
+            let rows = flipmhd::compare::compare(&scenario, &vary, &opts)?;
+            print!("{}", flipmhd::compare::markdown(&rows, &command));
+            println!(
+                "
+tables in {}",
+                out_dir.display()
+            );
         }
         Command::Check { scenario, set } => {
             let loaded = Scenario::load(&scenario, &set)?;

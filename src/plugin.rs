@@ -120,11 +120,15 @@ pub trait VolumeRuntime: Send + Sync + Debug {
 #[typetag::serde(tag = "type")]
 pub trait MagneticStrategy: Send + Sync + Debug {
     /// Builds the runtime, or `None` for a field-free scene (then nothing
-    /// magnetic is stored or computed).
+    /// magnetic is stored or computed). The initial field comes from the
+    /// problem ([`ProblemRuntime::magnetic`]); `initial_volume[p]` is `V_p^0`
+    /// (so `m_p / V_p^0` is a particle's initial density).
     fn build(
         &self,
         ctx: &BuildContext,
+        problem: &dyn ProblemRuntime,
         particles: &mut Particles,
+        initial_volume: &[f64],
     ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError>;
 }
 
@@ -149,13 +153,56 @@ pub trait MagneticRuntime: Send + Sync + Debug {
         particles: &Particles,
         state: &mut GridState,
     ) -> Result<(), SimulationError>;
-    /// Step 6: advances the strategy's own representation with the flow.
+    /// Step 6: advances the strategy's own representation with the flow
+    /// (`state.node_ul/vl` hold the Lagrangian velocity the push will use).
     fn advance(
         &mut self,
         ctx: &MagneticContext,
         particles: &mut Particles,
         state: &GridState,
     ) -> Result<(), SimulationError>;
+    /// Counters the run reports under `magnetic` in `summary.json` (remaps of
+    /// a moving grid, Poisson iterations, ...).
+    fn counters(&self) -> BTreeMap<String, f64> {
+        BTreeMap::new()
+    }
+}
+
+// ---------------------------------------------------------------- Poisson solver
+
+/// A solver of the node Poisson problem `L φ = f` used by the projection
+/// strategy, with `L = D G` the composition of the cell gradient of a node
+/// field and the node divergence of a cell field (the operators of
+/// [`crate::mhd`]): the projection then leaves exactly the `∇·B` that the
+/// run measures at the solver's tolerance.
+#[typetag::serde(tag = "type")]
+pub trait PoissonSolver: Send + Sync + Debug {
+    /// Checks the solver against the grid's boundaries and builds it.
+    fn build(&self, grid: &Grid) -> Result<Box<dyn PoissonRuntime>, ScenarioError>;
+}
+
+/// What one Poisson solve did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PoissonReport {
+    /// Iterations (1 for a direct solver).
+    pub iterations: usize,
+    /// Final residual `‖f − Lφ‖₂ / ‖f‖₂` (0 when `f` is zero).
+    pub residual: f64,
+    /// Whether the residual reached the solver's tolerance.
+    pub converged: bool,
+}
+
+/// A built Poisson solver.
+pub trait PoissonRuntime: Send + Sync + Debug {
+    /// Solves `L φ = f` on the nodes where `∇·B` is measured
+    /// ([`crate::mhd::is_measured_node`]), with `φ = 0` on the nodes of wall
+    /// and outflow sides; `phi` holds the initial guess on entry (the last
+    /// solution: a warm start) and the solution, ghosts filled, on exit.
+    /// On a periodic grid `f` must lie in the range of `L` (it does when it
+    /// is a node divergence `G·B`). `floor` is an absolute residual norm
+    /// `‖f − Lφ‖₂` that counts as converged whatever `‖f‖` (the round-off of
+    /// a right side that is already nearly zero).
+    fn solve(&mut self, grid: &Grid, rhs: &[f64], phi: &mut [f64], floor: f64) -> PoissonReport;
 }
 
 // ---------------------------------------------------------------- problem
@@ -208,6 +255,23 @@ pub trait ProblemRuntime: Send + Sync + Debug {
     /// The problem's own error measures at the end of the run, against its
     /// exact or reference solution (empty when it has none).
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64>;
+    /// The initial magnetic field, for magnetic problems (`None`: a
+    /// hydrodynamic problem, which needs no magnetic strategy).
+    fn magnetic(&self) -> Option<&dyn InitialField> {
+        None
+    }
+}
+
+/// The initial in-plane magnetic field of a problem, in units where the
+/// magnetic pressure is `B²/2`: `A_z = Ā_z(x, y) + B̄_x y − B̄_y x` with a
+/// uniform mean field `B̄` and `Ā_z` periodic along every periodic axis.
+pub trait InitialField: Send + Sync + Debug {
+    /// The uniform part `(B̄_x, B̄_y)`.
+    fn mean_field(&self) -> [f64; 2];
+    /// The periodic part `Ā_z` of the vector potential.
+    fn vector_potential(&self, x: f64, y: f64) -> f64;
+    /// The whole field `B = ∇ × (A_z ẑ)` (mean included), exactly.
+    fn field(&self, x: f64, y: f64) -> [f64; 2];
 }
 
 // ---------------------------------------------------------------- registry
@@ -226,6 +290,8 @@ pub enum Family {
     Magnetic,
     /// [`Problem`].
     Problem,
+    /// [`PoissonSolver`].
+    Poisson,
 }
 
 impl Family {
@@ -237,6 +303,7 @@ impl Family {
             Family::Volume => "volume",
             Family::Magnetic => "magnetic",
             Family::Problem => "problem",
+            Family::Poisson => "poisson",
         }
     }
 
@@ -254,6 +321,7 @@ impl Family {
             Family::Volume => rt::<Box<dyn VolumeUpdate>>(json),
             Family::Magnetic => rt::<Box<dyn MagneticStrategy>>(json),
             Family::Problem => rt::<Box<dyn Problem>>(json),
+            Family::Poisson => rt::<Box<dyn PoissonSolver>>(json),
         }
     }
 }

@@ -131,6 +131,44 @@ pub struct Summary {
     pub warnings: Vec<String>,
     /// Wall seconds per phase of the cycle.
     pub phases: PhaseTimes,
+    /// Energies at the end (particles and grid field), before any outflow accounting.
+    pub energy: EnergySplit,
+    /// The magnetic field's record (magnetic scenes only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub magnetic: Option<MagneticSummary>,
+}
+
+/// Energy by kind.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct EnergySplit {
+    /// Kinetic energy of the particles.
+    pub kinetic: f64,
+    /// Internal (thermal) energy of the particles.
+    pub thermal: f64,
+    /// Magnetic energy of the grid field, `Σ ΔV B²/2` (magnetic scenes only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub magnetic: Option<f64>,
+    /// Their sum.
+    pub total: f64,
+}
+
+/// `∇·B` and magnetic energy over a magnetic run.
+#[derive(Debug, Clone, Serialize)]
+pub struct MagneticSummary {
+    /// Largest `max |∇·B| Δ / max |B|` over every field of the run.
+    pub div_b_max_rel: f64,
+    /// Largest `rms(∇·B) Δ / rms |B|` over the run.
+    pub div_b_l2_rel: f64,
+    /// `max |∇·B| Δ / max |B|` of the final field.
+    pub div_b_final_max_rel: f64,
+    /// Magnetic energy of the first field.
+    pub magnetic_energy_initial: f64,
+    /// Magnetic energy of the final field.
+    pub magnetic_energy_final: f64,
+    /// Final over initial.
+    pub magnetic_energy_ratio: f64,
+    /// The strategy's own counters (remaps, Poisson iterations, ...).
+    pub counters: BTreeMap<String, f64>,
 }
 
 /// One row of `history.csv`.
@@ -144,12 +182,18 @@ struct HistoryRow {
     min_density: f64,
     min_pressure: f64,
     wall: f64,
+    div_b: Option<crate::mhd::DivergenceMeasure>,
 }
 
 const HISTORY_HEADER: &str = "step,time,dt,mass,momentum_x,momentum_y,kinetic_energy,internal_energy,total_energy,energy_rel_error,min_density,min_pressure,wall_seconds\n";
 
 fn history_csv(rows: &[HistoryRow]) -> String {
+    let magnetic = rows.first().is_some_and(|r| r.div_b.is_some());
     let mut s = String::from(HISTORY_HEADER);
+    if magnetic {
+        s.pop();
+        s.push_str(",magnetic_energy,div_b_max_rel,div_b_l2_rel\n");
+    }
     for r in rows {
         let t = &r.totals;
         s.push_str(&format!(
@@ -168,6 +212,13 @@ fn history_csv(rows: &[HistoryRow]) -> String {
             r.min_pressure,
             r.wall
         ));
+        if let Some(d) = r.div_b {
+            s.pop();
+            s.push_str(&format!(
+                ",{:.12e},{:.3e},{:.3e}\n",
+                t.magnetic, d.max_rel, d.l2_rel
+            ));
+        }
     }
     s
 }
@@ -206,6 +257,15 @@ impl Snapshots {
         let rho = g.interior(&s.rho);
         let p = g.interior(&s.p);
         let e = g.interior(&s.e);
+        let (bx, by) = match &s.magnetic {
+            Some(b) => (g.interior(&b.x), g.interior(&b.y)),
+            None => (Vec::new(), Vec::new()),
+        };
+        let pb: Vec<f64> = bx
+            .iter()
+            .zip(&by)
+            .map(|(a, b)| 0.5 * (a * a + b * b))
+            .collect();
         // Cell velocity: mean of the four corner nodes.
         let nxn = g.x.len(Stagger::Node);
         let (mut cu, mut cv) = (Vec::with_capacity(nx * ny), Vec::with_capacity(nx * ny));
@@ -224,28 +284,35 @@ impl Snapshots {
         if out.vtk {
             let name = format!("fields_{k:04}.vti");
             let path = self.dir.join(&name);
+            let mut fields = vec![
+                NamedField {
+                    name: "density",
+                    data: FieldData::Scalar(&rho),
+                },
+                NamedField {
+                    name: "pressure",
+                    data: FieldData::Scalar(&p),
+                },
+                NamedField {
+                    name: "specific_energy",
+                    data: FieldData::Scalar(&e),
+                },
+                NamedField {
+                    name: "velocity",
+                    data: FieldData::Vector2(&cu, &cv),
+                },
+            ];
+            if s.magnetic.is_some() {
+                fields.push(NamedField {
+                    name: "magnetic_field",
+                    data: FieldData::Vector2(&bx, &by),
+                });
+            }
             let bytes = image_data(
                 [g.x.lo, g.y.lo],
                 [g.x.d, g.y.d],
                 [nx, ny],
-                &[
-                    NamedField {
-                        name: "density",
-                        data: FieldData::Scalar(&rho),
-                    },
-                    NamedField {
-                        name: "pressure",
-                        data: FieldData::Scalar(&p),
-                    },
-                    NamedField {
-                        name: "specific_energy",
-                        data: FieldData::Scalar(&e),
-                    },
-                    NamedField {
-                        name: "velocity",
-                        data: FieldData::Vector2(&cu, &cv),
-                    },
-                ],
+                &fields,
                 &[],
                 sim.time,
             )
@@ -295,7 +362,12 @@ impl Snapshots {
                     "specific_energy" => (&e, "specific internal energy"),
                     "speed" => (&speed, "speed"),
                     "velocity_x" => (&cu, "velocity x"),
-                    _ => (&cv, "velocity y"),
+                    "velocity_y" => (&cv, "velocity y"),
+                    // Validated: magnetic pictures only in magnetic scenes.
+                    "magnetic_x" if s.magnetic.is_some() => (&bx, "magnetic field x"),
+                    "magnetic_y" if s.magnetic.is_some() => (&by, "magnetic field y"),
+                    "magnetic_pressure" if s.magnetic.is_some() => (&pb, "magnetic pressure B²/2"),
+                    _ => continue,
                 };
                 let path = self.dir.join(format!("{field}_{k:04}.png"));
                 let title = format!("{}: {label}, t = {:.4}", scn.name, sim.time);
@@ -412,7 +484,12 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
         }
         let n = sim.particles.len() as f64;
         let t0 = Instant::now();
-        let result = sim.step(next_out);
+        // The next step's projection (steps 1, 2), done now so that the
+        // observation, the minima and the history see the current state; the
+        // next step reuses it.
+        let result = sim
+            .step(next_out)
+            .and_then(|dt| sim.refresh_grid().map(|()| dt));
         step_seconds += t0.elapsed().as_secs_f64();
         let dt = match result {
             Ok(dt) => dt,
@@ -440,6 +517,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
                 min_density: now.density,
                 min_pressure: now.pressure,
                 wall: started.elapsed().as_secs_f64(),
+                div_b: sim.magnetic_record.map(|r| r.latest),
             });
         }
         if next_out - sim.time <= eps {
@@ -513,6 +591,28 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
         },
         errors,
         phases: sim.phases,
+        energy: {
+            let t = totals(&sim);
+            EnergySplit {
+                kinetic: t.kinetic,
+                thermal: t.internal,
+                magnetic: sim.state.magnetic.is_some().then_some(t.magnetic),
+                total: t.energy(),
+            }
+        },
+        magnetic: sim.magnetic_record.map(|r| MagneticSummary {
+            div_b_max_rel: r.max_rel,
+            div_b_l2_rel: r.l2_rel,
+            div_b_final_max_rel: r.latest.max_rel,
+            magnetic_energy_initial: r.energy_initial,
+            magnetic_energy_final: r.energy,
+            magnetic_energy_ratio: if r.energy_initial > 0.0 {
+                r.energy / r.energy_initial
+            } else {
+                f64::NAN
+            },
+            counters: sim.magnetic_counters(),
+        }),
     };
     let hist = opts.out_dir.join("history.csv");
     write_atomic(&hist, history_csv(&rows).as_bytes()).map_err(io_err(&hist))?;

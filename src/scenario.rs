@@ -182,7 +182,7 @@ pub struct OutputSpec {
     /// PNG pictures of the `pictures` fields.
     #[serde(default = "yes")]
     pub png: bool,
-    /// Fields drawn as pictures: any of `density`, `pressure`, `specific_energy`, `speed`, `velocity_x`, `velocity_y`.
+    /// Fields drawn as pictures: any of `density`, `pressure`, `specific_energy`, `speed`, `velocity_x`, `velocity_y`, and in magnetic scenes `magnetic_pressure`, `magnetic_x`, `magnetic_y`.
     #[serde(default = "default_pictures")]
     pub pictures: Vec<String>,
     /// A history row every this many steps (the last step always gets one).
@@ -226,6 +226,9 @@ pub const PICTURE_FIELDS: &[&str] = &[
     "speed",
     "velocity_x",
     "velocity_y",
+    "magnetic_pressure",
+    "magnetic_x",
+    "magnetic_y",
 ];
 
 /// A scenario with the overrides that made it.
@@ -527,6 +530,13 @@ impl Scenario {
                     "output.pictures",
                     format!("names `{f}`, which is not a picture field"),
                     format!("use any of {}", PICTURE_FIELDS.join(", ")),
+                ));
+            }
+            if f.starts_with("magnetic") && self.magnetic.is_none() {
+                return Err(ScenarioError::invalid(
+                    "output.pictures",
+                    format!("names `{f}`, but the scene has no magnetic field"),
+                    "remove it, or add a magnetic strategy and a magnetic problem",
                 ));
             }
         }

@@ -59,6 +59,9 @@ pub struct GridState {
     pub cell_div: Vec<f64>,
     /// Magnetic field (only in magnetic scenes).
     pub magnetic: Option<CellVector>,
+    /// The periodic part `Ā_z` of the vector potential on the nodes, ghosts
+    /// filled (only for the strategies that have one).
+    pub vector_potential: Option<Vec<f64>>,
 }
 
 impl GridState {
@@ -86,6 +89,7 @@ impl GridState {
             cell_work_q: c(),
             cell_div: c(),
             magnetic: with_magnetic.then(|| CellVector { x: c(), y: c() }),
+            vector_potential: None,
         }
     }
 }

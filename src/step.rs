@@ -120,8 +120,27 @@ pub struct Simulation {
     solver: Box<dyn GridSolverRuntime>,
     volume: Option<Box<dyn VolumeRuntime>>,
     magnetic: Option<Box<dyn MagneticRuntime>>,
+    /// `∇·B` and magnetic energy over the run (magnetic scenes only).
+    pub magnetic_record: Option<MagneticRecord>,
     deposit_ws: DepositWorkspace,
     scratch: Scratch,
+}
+
+/// `∇·B` and magnetic energy of every projected field of a run.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct MagneticRecord {
+    /// Fields projected so far.
+    pub projections: u64,
+    /// The last field's `∇·B`.
+    pub latest: crate::mhd::DivergenceMeasure,
+    /// Largest `max |∇·B| Δ / max |B|` over the run.
+    pub max_rel: f64,
+    /// Largest `rms(∇·B) Δ / rms |B|` over the run.
+    pub l2_rel: f64,
+    /// Magnetic energy `Σ ΔV B²/2` of the first field.
+    pub energy_initial: f64,
+    /// Magnetic energy of the last field.
+    pub energy: f64,
 }
 
 impl Simulation {
@@ -145,9 +164,16 @@ impl Simulation {
             None => None,
         };
         let magnetic = match &scn.magnetic {
-            Some(m) => m.build(&ctx, &mut particles)?,
+            Some(m) => m.build(&ctx, problem.as_ref(), &mut particles, &v0)?,
             None => None,
         };
+        if magnetic.is_none() && problem.magnetic().is_some() {
+            return Err(ScenarioError::invalid(
+                "magnetic",
+                "is missing, but the problem has a magnetic field",
+                "add a magnetic strategy, e.g. \"magnetic\": {\"type\": \"vector_potential_moving_grid\"}",
+            ));
+        }
         let state = GridState::new(&grid, volume.is_some(), magnetic.is_some());
         let mut sim = Simulation {
             grid,
@@ -179,6 +205,7 @@ impl Simulation {
             transfers,
             solver,
             volume,
+            magnetic_record: magnetic.is_some().then(MagneticRecord::default),
             magnetic,
             deposit_ws: DepositWorkspace::default(),
             scratch: Scratch::default(),
@@ -296,10 +323,40 @@ impl Simulation {
                 dt: 0.0,
                 time: self.time,
             };
-            m.project(&ctx, &self.particles, &mut self.state)?;
+            m.project(&ctx, &self.particles, &mut self.state)
+                .map_err(|mut e| {
+                    e.step = self.step;
+                    e
+                })?;
+            let b = self
+                .state
+                .magnetic
+                .as_ref()
+                .expect("a magnetic strategy writes the field");
+            let d = crate::mhd::divergence_measure(&self.grid, b);
+            let energy = crate::mhd::magnetic_energy(&self.grid, b);
+            let rec = self
+                .magnetic_record
+                .get_or_insert_with(MagneticRecord::default);
+            if self.step == 0 && rec.projections == 0 {
+                rec.energy_initial = energy;
+            }
+            rec.projections += 1;
+            rec.latest = d;
+            rec.max_rel = rec.max_rel.max(d.max_rel);
+            rec.l2_rel = rec.l2_rel.max(d.l2_rel);
+            rec.energy = energy;
             self.phases.magnetic += t0.elapsed().as_secs_f64();
         }
         Ok(())
+    }
+
+    /// The magnetic strategy's counters (empty for a hydrodynamic scene).
+    pub fn magnetic_counters(&self) -> std::collections::BTreeMap<String, f64> {
+        self.magnetic
+            .as_ref()
+            .map(|m| m.counters())
+            .unwrap_or_default()
     }
 
     fn fail(&self, place: String, quantity: &str, value: f64, hint: &str) -> SimulationError {
@@ -404,7 +461,11 @@ impl Simulation {
                 dt,
                 time: self.time,
             };
-            m.advance(&ctx, &mut self.particles, &self.state)?; // 6
+            m.advance(&ctx, &mut self.particles, &self.state)
+                .map_err(|mut e| {
+                    e.step = self.step;
+                    e
+                })?; // 6
             self.phases.magnetic += t0.elapsed().as_secs_f64();
         }
         self.push_particles(dt)?; // 7

@@ -906,3 +906,109 @@ fn shock_tube_wall_beside_moving_gas_is_rejected() {
         "walls beside moving gas",
     );
 }
+
+fn scenario_value(name: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenarios")
+            .join(name),
+    )
+    .unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn magnetic_problem_without_a_strategy_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = scenario_value("field_loop.json");
+    v.as_object_mut().unwrap().remove("magnetic");
+    v["output"]["pictures"] = serde_json::json!(["density"]);
+    let path = write_value(&tmp, "loop_no_field.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["magnetic", "vector_potential_moving_grid"],
+        "magnetic problem without a strategy",
+    );
+}
+
+#[test]
+fn magnetic_strategy_on_a_hydrodynamic_problem_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = sod_value();
+    v["magnetic"] = serde_json::json!({"type": "vector_potential_moving_grid"});
+    let path = write_value(&tmp, "sod_field.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["magnetic", "no magnetic field"],
+        "strategy without a field",
+    );
+}
+
+#[test]
+fn fft_poisson_on_outflow_sides_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = scenario_value("rotor.json");
+    v["magnetic"] = serde_json::json!({"type": "projection_poisson", "poisson": {"type": "fft"}});
+    let path = write_value(&tmp, "rotor_fft.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["magnetic.poisson", "cg"],
+        "fft with outflow sides",
+    );
+}
+
+#[test]
+fn magnetic_picture_in_a_hydrodynamic_scene_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = sod_value();
+    v["output"]["pictures"] = serde_json::json!(["magnetic_pressure"]);
+    let path = write_value(&tmp, "sod_picture.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["output.pictures", "no magnetic field"],
+        "magnetic picture",
+    );
+}
+
+#[test]
+fn bad_remap_policy_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = scenario_value("field_loop.json");
+    v["magnetic"] =
+        serde_json::json!({"type": "vector_potential_moving_grid", "remap": {"min_sine": 1.5}});
+    let path = write_value(&tmp, "loop_remap.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["magnetic.remap.min_sine"],
+        "remap sine out of range",
+    );
+    v["magnetic"] =
+        serde_json::json!({"type": "vector_potential_moving_grid", "remap": {"sine": 0.3}});
+    let path = write_value(&tmp, "loop_remap_unknown.json", &v);
+    check_and_run_fail(&tmp, &path, &[], &["sine"], "unknown remap field");
+}
+
+#[test]
+fn bad_poisson_tolerance_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    let mut v = scenario_value("field_loop.json");
+    v["magnetic"] = serde_json::json!({"type": "projection_poisson", "poisson": {"type": "cg", "tolerance": 0.0}});
+    let path = write_value(&tmp, "loop_tol.json", &v);
+    check_and_run_fail(
+        &tmp,
+        &path,
+        &[],
+        &["magnetic.poisson.tolerance"],
+        "zero tolerance",
+    );
+}

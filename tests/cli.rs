@@ -42,10 +42,31 @@ const REQUIRED: &[(&str, &[&str])] = &[
     ("kernel", &["bspline"]),
     ("grid_solver", &["explicit_lagrangian"]),
     ("volume", &["none", "deformation_gradient", "trace_only"]),
-    ("magnetic", &["none"]),
+    (
+        "magnetic",
+        &[
+            "none",
+            "vector_potential_moving_grid",
+            "particle_vector_potential",
+            "projection_poisson",
+            "uncleaned",
+        ],
+    ),
+    ("poisson", &["fft", "cg"]),
     (
         "problem",
-        &["shock_tube", "kelvin_helmholtz", "blast", "uniform_drift"],
+        &[
+            "shock_tube",
+            "kelvin_helmholtz",
+            "blast",
+            "uniform_drift",
+            "field_loop",
+            "orszag_tang",
+            "rotor",
+            "brio_wu",
+            "mhd_blast",
+            "linear_wave",
+        ],
     ),
 ];
 
@@ -411,4 +432,80 @@ fn no_snapshots_writes_only_summary_and_history() {
     let summary: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(get(&summary, "threads").as_u64(), Some(1));
+}
+
+/// `compare` runs every variant, prints the table and writes it three ways;
+/// the uncleaned baseline's `∇·B` stands out in it.
+#[test]
+fn compare_writes_a_table_of_every_variant() {
+    let tmp = TempDir::new().unwrap();
+    let scn = repo().join("scenarios").join("orszag_tang.json");
+    let out_dir = tmp.path().join("cmp");
+    let out = flipmhd(
+        tmp.path(),
+        &[
+            "compare",
+            scn.to_str().unwrap(),
+            "--vary",
+            "magnetic=vector_potential_moving_grid,uncleaned",
+            "--set",
+            "grid.nx=16",
+            "--set",
+            "grid.ny=16",
+            "--set",
+            "time.t_end=0.1",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ],
+    );
+    let (stdout, _) = assert_ok(&out, "compare");
+    assert!(
+        stdout.contains("| magnetic=uncleaned | completed |"),
+        "{stdout}"
+    );
+    for f in ["comparison.md", "comparison.csv", "comparison.json"] {
+        assert!(out_dir.join(f).is_file(), "{f} missing");
+    }
+    let rows: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out_dir.join("comparison.json")).unwrap())
+            .unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    let div = |r: &serde_json::Value| r["div_b_max_rel"].as_f64().unwrap();
+    assert!(div(&rows[0]) < 1e-12 && div(&rows[1]) > 1e-6, "{rows:?}");
+    let csv = fs::read_to_string(out_dir.join("comparison.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    // Each run keeps its own outputs beside the table.
+    assert!(out_dir
+        .join("magnetic_uncleaned")
+        .join("summary.json")
+        .is_file());
+}
+
+/// A bad `--vary` is refused before anything runs.
+#[test]
+fn compare_refuses_a_bad_variation() {
+    let tmp = TempDir::new().unwrap();
+    let scn = repo().join("scenarios").join("orszag_tang.json");
+    let out_dir = tmp.path().join("cmp");
+    for bad in ["magnetic", "magnetic=no_such_strategy", "grid.nx=16,,32"] {
+        let out = flipmhd(
+            tmp.path(),
+            &[
+                "compare",
+                scn.to_str().unwrap(),
+                "--vary",
+                bad,
+                "--out",
+                out_dir.to_str().unwrap(),
+            ],
+        );
+        assert!(!out.status.success(), "{bad}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            stderr.contains("error:") && !stderr.contains("panicked"),
+            "{bad}: {stderr}"
+        );
+        assert!(!out_dir.exists(), "{bad}: output written");
+    }
 }

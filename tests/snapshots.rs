@@ -78,3 +78,42 @@ fn uniform_drift() {
         &["grid.nx=16", "grid.ny=16", "time.t_end=0.5"],
     );
 }
+
+#[test]
+fn field_loop() {
+    snapshot(
+        "field_loop",
+        &["grid.nx=32", "grid.ny=16", "time.t_end=0.25"],
+    );
+}
+
+#[test]
+fn orszag_tang() {
+    snapshot(
+        "orszag_tang",
+        &["grid.nx=32", "grid.ny=32", "time.t_end=0.1"],
+    );
+}
+
+#[test]
+fn brio_wu() {
+    snapshot("brio_wu", &["grid.nx=64"]);
+}
+
+#[test]
+fn rotor() {
+    snapshot("rotor", &["grid.nx=32", "grid.ny=32", "time.t_end=0.03"]);
+}
+
+#[test]
+fn mhd_blast() {
+    snapshot(
+        "mhd_blast",
+        &["grid.nx=32", "grid.ny=32", "time.t_end=0.05"],
+    );
+}
+
+#[test]
+fn linear_wave() {
+    snapshot("linear_wave", &["grid.nx=16", "grid.ny=8"]);
+}

@@ -120,6 +120,7 @@ impl GridSolver for ExplicitLagrangian {
             ptot: ctx.grid.field(Stagger::Cell),
             pcell: ctx.grid.field(Stagger::Cell),
             div: ctx.grid.field(Stagger::Cell),
+            maxwell: None,
         }))
     }
 }
@@ -147,6 +148,9 @@ struct ExplicitRuntime {
     pcell: Vec<f64>,
     /// `∇·uⁿ` per cell.
     div: Vec<f64>,
+    /// Maxwell stress `ΔV (B_x² − B_y²)/2` and `ΔV B_x B_y` per cell
+    /// (allocated on the first magnetic step).
+    maxwell: Option<(Vec<f64>, Vec<f64>)>,
 }
 
 /// Four-node divergence at cell `(i, j)` (storage indices; nodes `(i..=i+1, j..=j+1)`).
@@ -301,7 +305,12 @@ impl GridSolverRuntime for ExplicitRuntime {
                     let d = div[k];
                     let mut q = 0.0;
                     if d < 0.0 && rho > 0.0 {
-                        let cs = (gamma * p.max(0.0) / rho).sqrt();
+                        // The fast speed bound in a magnetic scene.
+                        let b2 = s
+                            .magnetic
+                            .as_ref()
+                            .map_or(0.0, |b| b.x[k] * b.x[k] + b.y[k] * b.y[k]);
+                        let cs = ((gamma * p.max(0.0) + b2) / rho).sqrt();
                         q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
                     }
                     *pc = p;
@@ -310,6 +319,23 @@ impl GridSolverRuntime for ExplicitRuntime {
             });
         let pcell = &self.pcell;
         let ptot = &self.ptot;
+        // Lorentz force as the divergence of the Maxwell stress
+        // T = B B − |B|²/2 I, with the same node operator as the pressure
+        // force: momentum is conserved exactly.
+        if let Some(b) = &s.magnetic {
+            let (mxx, mxy) = self
+                .maxwell
+                .get_or_insert_with(|| (grid.field(Stagger::Cell), grid.field(Stagger::Cell)));
+            for (k, (xx, xy)) in mxx.iter_mut().zip(mxy.iter_mut()).enumerate() {
+                *xx = 0.5 * area * (b.x[k] * b.x[k] - b.y[k] * b.y[k]);
+                *xy = area * b.x[k] * b.y[k];
+            }
+        }
+        let maxwell = if s.magnetic.is_some() {
+            self.maxwell.as_ref()
+        } else {
+            None
+        };
 
         // Node momentum: u^L = uⁿ + Δt F/m, F = −w G((p + q) V).
         let cxn = grid.x.canonical(Stagger::Node);
@@ -353,6 +379,13 @@ impl GridSolverRuntime for ExplicitRuntime {
                     let c00 = c10 - 1;
                     let gx = hx * (ptot[c11] + ptot[c10] - ptot[c01] - ptot[c00]);
                     let gy = hy * (ptot[c11] + ptot[c01] - ptot[c10] - ptot[c00]);
+                    let (mut lx, mut ly) = (0.0, 0.0);
+                    if let Some((xx, xy)) = maxwell {
+                        let dx = |f: &[f64]| hx * (f[c11] + f[c10] - f[c01] - f[c00]);
+                        let dy = |f: &[f64]| hy * (f[c11] + f[c01] - f[c10] - f[c00]);
+                        lx = dx(xx) + dy(xy);
+                        ly = dx(xy) - dy(xx);
+                    }
                     let w = ax.node_weight(i) * ay.node_weight(j);
                     let mut m = m;
                     if floor > 0.0 {
@@ -364,17 +397,21 @@ impl GridSolverRuntime for ExplicitRuntime {
                             uses += 1;
                         }
                     }
-                    let mut a_x = -w * gx / m;
-                    let mut a_y = -w * gy / m;
+                    let mut a_x = w * (lx - gx) / m;
+                    let mut a_y = w * (ly - gy) / m;
+                    // The impulse of the pressure force itself (not of a
+                    // limited acceleration; the Lorentz force's work is an
+                    // exchange with the field, not with the cells).
+                    ix[i] = -dt * w * gx;
+                    iy[i] = -dt * w * gy;
                     if ax.is_wall_node(i) {
                         a_x = 0.0;
+                        ix[i] = 0.0;
                     }
                     if ay.is_wall_node(j) {
                         a_y = 0.0;
+                        iy[i] = 0.0;
                     }
-                    // The impulse of the force itself (not of a limited acceleration).
-                    ix[i] = dt * a_x * m;
-                    iy[i] = dt * a_y * m;
                     let (dux, duy) = (dt * a_x, dt * a_y);
                     ul[i] = u[k] + dux;
                     vl[i] = v[k] + duy;

@@ -3,7 +3,7 @@
 
 use crate::error::ScenarioError;
 use crate::particles::Particles;
-use crate::plugin::{BuildContext, MagneticRuntime, MagneticStrategy};
+use crate::plugin::{BuildContext, MagneticRuntime, MagneticStrategy, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 
@@ -17,7 +17,9 @@ impl MagneticStrategy for NoField {
     fn build(
         &self,
         _ctx: &BuildContext,
+        _problem: &dyn ProblemRuntime,
         _particles: &mut Particles,
+        _initial_volume: &[f64],
     ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError> {
         Ok(None)
     }

@@ -15,7 +15,7 @@
 
 use crate::error::ScenarioError;
 use crate::exact::vortex_sheet::VortexSheet;
-use crate::plugin::{BuildContext, FluidState, Observation, Problem, ProblemRuntime};
+use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -58,6 +58,12 @@ pub struct KelvinHelmholtz {
     /// Growth factors `[g0, g1]` of `A(t)/A(0)` that bound the fit.
     #[serde(default = "d_growth")]
     pub fit_growth: [f64; 2],
+    /// Uniform magnetic field along the flow (0: hydrodynamics). A field
+    /// makes this the MHD Kelvin–Helmholtz problem: tension stabilises the
+    /// sheet, completely when `ρ₁ρ₂ΔU²/(ρ₁+ρ₂)² < 2B²/(ρ₁+ρ₂)` (Chandrasekhar;
+    /// `ΔU < 2 v_A` for equal densities).
+    #[serde(default)]
+    pub b_x: f64,
 }
 
 fn d_growth() -> [f64; 2] {
@@ -180,6 +186,13 @@ impl Problem for KelvinHelmholtz {
                 "lower the shear or raise the sound speed",
             )
         })?;
+        if !self.b_x.is_finite() {
+            return Err(ScenarioError::invalid(
+                "problem.b_x",
+                format!("is {}", self.b_x),
+                "use a finite field, or 0 for hydrodynamics",
+            ));
+        }
         let (y0, h) = (ctx.grid.y.lo, ctx.grid.y.length());
         Ok(Box::new(KhRuntime {
             cfg: self.clone(),
@@ -210,6 +223,30 @@ struct KhRuntime {
     theory: f64,
     /// (t, A(t)).
     series: Vec<(f64, f64)>,
+}
+
+impl KhRuntime {
+    /// Chandrasekhar's incompressible growth rate with the field along the
+    /// flow: `σ² = k² [ρ₁ρ₂ΔU²/(ρ₁+ρ₂)² − 2B²/(ρ₁+ρ₂)]`, 0 where stable.
+    fn incompressible_rate(&self) -> f64 {
+        let c = &self.cfg;
+        let (r1, r2) = (c.rho_outer, c.rho_inner);
+        let du = c.u_inner - c.u_outer;
+        let s2 = r1 * r2 * du * du / (r1 + r2).powi(2) - 2.0 * c.b_x * c.b_x / (r1 + r2);
+        self.k * s2.max(0.0).sqrt()
+    }
+}
+
+impl InitialField for KhRuntime {
+    fn mean_field(&self) -> [f64; 2] {
+        [self.cfg.b_x, 0.0]
+    }
+    fn vector_potential(&self, _x: f64, _y: f64) -> f64 {
+        0.0
+    }
+    fn field(&self, _x: f64, _y: f64) -> [f64; 2] {
+        [self.cfg.b_x, 0.0]
+    }
 }
 
 impl KhRuntime {
@@ -288,9 +325,29 @@ impl ProblemRuntime for KhRuntime {
         self.series.push((obs.time, a));
     }
 
+    fn magnetic(&self) -> Option<&dyn InitialField> {
+        (self.cfg.b_x != 0.0).then_some(self as &dyn InitialField)
+    }
+
     fn errors(&self, _obs: &Observation) -> BTreeMap<String, f64> {
         let rate = self.growth_rate();
         let (t0, t1) = self.fit_span();
+        let a0 = self.series.first().map_or(f64::NAN, |s| s.1);
+        let a1 = self.series.last().map_or(f64::NAN, |s| s.1);
+        if self.cfg.b_x != 0.0 {
+            // MHD: the compressible theory above is hydrodynamic; compare
+            // with the incompressible one (about 6% above the compressible
+            // rate for the default hydro set-up) and report the growth.
+            let inc = self.incompressible_rate();
+            return BTreeMap::from([
+                ("growth_rate_fit_start".to_string(), t0),
+                ("growth_rate_fit_end".to_string(), t1),
+                ("growth_rate".to_string(), rate),
+                ("growth_rate_theory_incompressible".to_string(), inc),
+                ("growth_rate_hydro_theory".to_string(), self.theory),
+                ("amplitude_growth".to_string(), a1 / a0),
+            ]);
+        }
         BTreeMap::from([
             ("growth_rate_fit_start".to_string(), t0),
             ("growth_rate_fit_end".to_string(), t1),

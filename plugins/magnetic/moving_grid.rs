@@ -1,0 +1,706 @@
+//! The seed paper's strategy: `A_z` held constant on the markers of a second,
+//! Lagrangian grid that moves with the flow (`dA_z/dt = 0` in 2D ideal MHD).
+//!
+//! - Step 2: every fixed node finds the marker quadrilateral that contains it
+//!   (a walk from last step's quadrilateral), inverts that quadrilateral's
+//!   bilinear map by Newton's method and interpolates `A_z` bilinearly (exact
+//!   for a linear `A_z` on any quadrilateral); `B` is the discrete curl, so
+//!   `∇·B` is round-off whatever the interpolation error.
+//! - Step 6: the markers move with the fixed grid's Lagrangian velocity
+//!   interpolated by the kernel, the same velocity the particles are pushed
+//!   with.
+//! - Remapping: the markers are reset to the fixed nodes, carrying the
+//!   interpolated `A_z`, when a quadrilateral gets too distorted: a corner
+//!   angle whose sine falls below `remap.min_sine` (default 0.2, about 11.5°),
+//!   an edge longer than `remap.max_stretch` cells (default 4), a fold, or
+//!   every `remap.every` steps if set. Each remap costs one interpolation's
+//!   diffusion (a translation or rotation never triggers one); they are
+//!   counted in `summary.json` (`magnetic.remaps`).
+//! - The mean field is explicit: markers keep the whole `A_z`; the periodic
+//!   part `Ā_z = A_z − B̄_x y + B̄_y x` is formed from their current positions,
+//!   so a periodic box can hold a uniform field.
+//!
+//! On a wall or outflow side a fixed node outside the marker grid (material
+//! has left) takes the bilinear extrapolation of the nearest edge quadrilateral.
+
+use crate::error::{ScenarioError, SimulationError};
+use crate::grid::{Axis, Grid, Stagger};
+use crate::particles::Particles;
+use crate::plugin::{
+    BuildContext, MagneticContext, MagneticRuntime, MagneticStrategy, ProblemRuntime,
+};
+use crate::register_plugin;
+use crate::state::GridState;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// `{"type": "vector_potential_moving_grid", "remap": {"min_sine": 0.2, "max_stretch": 4.0}}`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MovingGridPotential {
+    /// When the marker grid is reset to the fixed nodes.
+    #[serde(default)]
+    pub remap: Remap,
+}
+
+/// The remapping policy of the moving grid.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Remap {
+    /// Remap when the sine of a corner angle of any quadrilateral falls below this (0: only on a fold).
+    #[serde(default = "default_min_sine")]
+    pub min_sine: f64,
+    /// Remap when any edge grows longer than this many cells.
+    #[serde(default = "default_max_stretch")]
+    pub max_stretch: f64,
+    /// Remap when any quadrilateral's smallest corner area `|e₁ × e₂|`
+    /// falls below this fraction of a cell's (compression, as in a shock).
+    #[serde(default = "default_min_area")]
+    pub min_area: f64,
+    /// Also remap every this many steps (absent: only when distorted).
+    #[serde(default)]
+    pub every: Option<u64>,
+}
+
+fn default_min_sine() -> f64 {
+    0.2
+}
+
+fn default_max_stretch() -> f64 {
+    4.0
+}
+
+fn default_min_area() -> f64 {
+    0.1
+}
+
+impl Default for Remap {
+    fn default() -> Self {
+        Remap {
+            min_sine: default_min_sine(),
+            max_stretch: default_max_stretch(),
+            min_area: default_min_area(),
+            every: None,
+        }
+    }
+}
+
+#[typetag::serde(name = "vector_potential_moving_grid")]
+impl MagneticStrategy for MovingGridPotential {
+    fn build(
+        &self,
+        ctx: &BuildContext,
+        problem: &dyn ProblemRuntime,
+        _particles: &mut Particles,
+        _initial_volume: &[f64],
+    ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError> {
+        let field = super::initial_field(problem, "vector_potential_moving_grid")?;
+        let r = self.remap;
+        if !(r.min_sine.is_finite() && (0.0..1.0).contains(&r.min_sine)) {
+            return Err(ScenarioError::invalid(
+                "magnetic.remap.min_sine",
+                format!("is {}: needs a sine in [0, 1)", r.min_sine),
+                "use the default 0.2 (0 remaps only on a fold)",
+            ));
+        }
+        if r.max_stretch.is_nan() || r.max_stretch <= 1.0 {
+            return Err(ScenarioError::invalid(
+                "magnetic.remap.max_stretch",
+                format!("is {}: needs more than one cell", r.max_stretch),
+                "use the default 4",
+            ));
+        }
+        if !(r.min_area.is_finite() && (0.0..1.0).contains(&r.min_area)) {
+            return Err(ScenarioError::invalid(
+                "magnetic.remap.min_area",
+                format!("is {}: needs a fraction of a cell in [0, 1)", r.min_area),
+                "use the default 0.1",
+            ));
+        }
+        if r.every == Some(0) {
+            return Err(ScenarioError::invalid(
+                "magnetic.remap.every",
+                "is 0",
+                "leave it out (remap only when distorted) or give a number of steps",
+            ));
+        }
+        let grid = ctx.grid;
+        let mean = field.mean_field();
+        let markers = Markers::at_nodes(grid, |x, y| {
+            field.vector_potential(x, y) + mean[0] * y - mean[1] * x
+        });
+        Ok(Some(Box::new(MovingRuntime {
+            mean,
+            remap: r,
+            markers,
+            remaps: 0,
+            forced_remaps: 0,
+            steps_since_remap: 0,
+            longest_walk: 0,
+            abar: grid.field(Stagger::Node),
+            vel: (Vec::new(), Vec::new()),
+            wrapped: (Vec::new(), Vec::new()),
+        })))
+    }
+}
+
+register_plugin!(
+    Magnetic,
+    "vector_potential_moving_grid",
+    "A_z constant on a Lagrangian marker grid moved with the flow, interpolated to the fixed nodes; B = curl A (∇·B round-off)",
+    r#"{"type": "vector_potential_moving_grid", "remap": {"min_sine": 0.2, "max_stretch": 4.0}}"#
+);
+
+/// Marker count, period and offset rules of one axis.
+#[derive(Debug, Clone, Copy)]
+struct MarkerAxis {
+    count: usize,
+    periodic: bool,
+    length: f64,
+    lo: f64,
+    d: f64,
+}
+
+impl MarkerAxis {
+    fn new(ax: &Axis) -> Self {
+        MarkerAxis {
+            count: if ax.periodic() { ax.n } else { ax.n + 1 },
+            periodic: ax.periodic(),
+            length: ax.length(),
+            lo: ax.lo,
+            d: ax.d,
+        }
+    }
+
+    /// Marker index and position offset of logical index `a`.
+    #[inline]
+    fn resolve(&self, a: i64) -> (usize, f64) {
+        let m = self.count as i64;
+        if self.periodic {
+            (
+                a.rem_euclid(m) as usize,
+                a.div_euclid(m) as f64 * self.length,
+            )
+        } else {
+            (a.clamp(0, m - 1) as usize, 0.0)
+        }
+    }
+
+    /// A quadrilateral index moved by `da`, kept inside a non-periodic axis.
+    #[inline]
+    fn step(&self, a: i64, da: i64) -> i64 {
+        if self.periodic {
+            a + da
+        } else {
+            (a + da).clamp(0, self.count as i64 - 2)
+        }
+    }
+
+    /// Number of quadrilaterals along the axis.
+    fn quads(&self) -> usize {
+        if self.periodic {
+            self.count
+        } else {
+            self.count - 1
+        }
+    }
+
+    /// A position brought into the domain (for the velocity gather).
+    #[inline]
+    fn wrap(&self, x: f64) -> f64 {
+        if self.periodic {
+            self.lo + (x - self.lo).rem_euclid(self.length)
+        } else {
+            x.clamp(self.lo, self.lo + self.length)
+        }
+    }
+}
+
+/// The Lagrangian marker grid.
+#[derive(Debug, Clone)]
+struct Markers {
+    ax: MarkerAxis,
+    ay: MarkerAxis,
+    /// Positions (unwrapped along periodic axes).
+    x: Vec<f64>,
+    y: Vec<f64>,
+    /// The whole `A_z` of each marker (constant between remaps).
+    a: Vec<f64>,
+    /// Per canonical fixed node: the quadrilateral it was last found in.
+    cache: Vec<(i64, i64)>,
+}
+
+/// The four corners of a quadrilateral, counter-clockwise from (0, 0):
+/// (0,0), (1,0), (1,1), (0,1) as `(x, y, Ā)`.
+type Quad = [(f64, f64, f64); 4];
+
+impl Markers {
+    fn at_nodes(grid: &Grid, a: impl Fn(f64, f64) -> f64) -> Self {
+        let ax = MarkerAxis::new(&grid.x);
+        let ay = MarkerAxis::new(&grid.y);
+        let n = ax.count * ay.count;
+        let mut m = Markers {
+            ax,
+            ay,
+            x: Vec::with_capacity(n),
+            y: Vec::with_capacity(n),
+            a: Vec::with_capacity(n),
+            cache: Vec::with_capacity(n),
+        };
+        for j in 0..ay.count {
+            for i in 0..ax.count {
+                let (x, y) = (ax.lo + i as f64 * ax.d, ay.lo + j as f64 * ay.d);
+                m.x.push(x);
+                m.y.push(y);
+                m.a.push(a(x, y));
+                m.cache
+                    .push((i.min(ax.quads() - 1) as i64, j.min(ay.quads() - 1) as i64));
+            }
+        }
+        m
+    }
+
+    /// Corners of quadrilateral `(a, b)` with their periodic part `Ā`.
+    #[inline]
+    fn quad(&self, a: i64, b: i64, mean: [f64; 2]) -> Quad {
+        let corner = |da: i64, db: i64| {
+            let (i, ox) = self.ax.resolve(a + da);
+            let (j, oy) = self.ay.resolve(b + db);
+            let k = j * self.ax.count + i;
+            let (x, y) = (self.x[k], self.y[k]);
+            (x + ox, y + oy, self.a[k] - mean[0] * y + mean[1] * x)
+        };
+        [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)]
+    }
+}
+
+/// Bilinear map of a quadrilateral at `(ξ, η)`.
+#[inline]
+fn bilinear(q: &Quad, xi: f64, eta: f64, f: impl Fn(&(f64, f64, f64)) -> f64) -> f64 {
+    (1.0 - xi) * (1.0 - eta) * f(&q[0])
+        + xi * (1.0 - eta) * f(&q[1])
+        + xi * eta * f(&q[2])
+        + (1.0 - xi) * eta * f(&q[3])
+}
+
+/// `(ξ, η)` with `x(ξ, η) = (tx, ty)` by Newton's method (`None`: singular or no convergence).
+fn inverse_bilinear(q: &Quad, tx: f64, ty: f64) -> Option<(f64, f64)> {
+    let (mut xi, mut eta) = (0.5, 0.5);
+    let scale = (q[2].0 - q[0].0).abs() + (q[2].1 - q[0].1).abs() + (q[1].0 - q[3].0).abs();
+    for _ in 0..20 {
+        let fx = bilinear(q, xi, eta, |c| c.0) - tx;
+        let fy = bilinear(q, xi, eta, |c| c.1) - ty;
+        // ∂x/∂ξ, ∂x/∂η.
+        let xa = (q[1].0 - q[0].0) * (1.0 - eta) + (q[2].0 - q[3].0) * eta;
+        let ya = (q[1].1 - q[0].1) * (1.0 - eta) + (q[2].1 - q[3].1) * eta;
+        let xb = (q[3].0 - q[0].0) * (1.0 - xi) + (q[2].0 - q[1].0) * xi;
+        let yb = (q[3].1 - q[0].1) * (1.0 - xi) + (q[2].1 - q[1].1) * xi;
+        let det = xa * yb - xb * ya;
+        if det.abs() <= 1e-300 || !det.is_finite() {
+            return None;
+        }
+        let dxi = (fx * yb - fy * xb) / det;
+        let deta = (fy * xa - fx * ya) / det;
+        xi -= dxi;
+        eta -= deta;
+        if !(xi.is_finite() && eta.is_finite()) || xi.abs() > 1e3 || eta.abs() > 1e3 {
+            return None;
+        }
+        if dxi.abs() + deta.abs() < 1e-14 && fx.abs() + fy.abs() <= 1e-13 * scale.max(1e-300) {
+            return Some((xi, eta));
+        }
+    }
+    // Accept a converged-but-noisy result (round-off prevents the tight test).
+    let fx = bilinear(q, xi, eta, |c| c.0) - tx;
+    let fy = bilinear(q, xi, eta, |c| c.1) - ty;
+    (fx.abs() + fy.abs() <= 1e-10 * scale.max(1e-300)).then_some((xi, eta))
+}
+
+/// Where the target lies relative to a quadrilateral: `(ξ, η)` (inside
+/// when both are in `[0, 1]`) and the weights of the four corners for the
+/// value there.
+type Location = (f64, f64, [f64; 4]);
+
+/// Bilinear weights of the corners at `(ξ, η)`.
+fn bilinear_weights(xi: f64, eta: f64) -> [f64; 4] {
+    [
+        (1.0 - xi) * (1.0 - eta),
+        xi * (1.0 - eta),
+        xi * eta,
+        (1.0 - xi) * eta,
+    ]
+}
+
+/// Barycentric weights of `(tx, ty)` in the triangle of corners `t` (`None`: degenerate).
+fn barycentric(q: &Quad, t: [usize; 3], tx: f64, ty: f64) -> Option<[f64; 3]> {
+    let (a, b, c) = (q[t[0]], q[t[1]], q[t[2]]);
+    let det = (b.0 - a.0) * (c.1 - a.1) - (c.0 - a.0) * (b.1 - a.1);
+    if !(det.abs() > 0.0 && det.is_finite()) {
+        return None;
+    }
+    let l1 = ((tx - a.0) * (c.1 - a.1) - (c.0 - a.0) * (ty - a.1)) / det;
+    let l2 = ((b.0 - a.0) * (ty - a.1) - (tx - a.0) * (b.1 - a.1)) / det;
+    Some([1.0 - l1 - l2, l1, l2])
+}
+
+/// Locates the target: the parallelogram estimate from the centre when it
+/// is far (enough to choose the walk's direction; the bilinear map need not
+/// be invertible far outside), else Newton's inverse of the bilinear map.
+/// Where Newton fails (a quadrilateral near degenerate, as a shock leaves
+/// it), the two triangles of the quadrilateral interpolate linearly: still
+/// exact for a linear `A_z`.
+fn locate(q: &Quad, tx: f64, ty: f64) -> Option<Location> {
+    let cx = 0.25 * (q[0].0 + q[1].0 + q[2].0 + q[3].0);
+    let cy = 0.25 * (q[0].1 + q[1].1 + q[2].1 + q[3].1);
+    let xa = 0.5 * (q[1].0 - q[0].0 + q[2].0 - q[3].0);
+    let ya = 0.5 * (q[1].1 - q[0].1 + q[2].1 - q[3].1);
+    let xb = 0.5 * (q[3].0 - q[0].0 + q[2].0 - q[1].0);
+    let yb = 0.5 * (q[3].1 - q[0].1 + q[2].1 - q[1].1);
+    let det = xa * yb - xb * ya;
+    if !(det.abs() > 0.0 && det.is_finite()) {
+        return None;
+    }
+    let (dx, dy) = (tx - cx, ty - cy);
+    let xi = 0.5 + (dx * yb - dy * xb) / det;
+    let eta = 0.5 + (dy * xa - dx * ya) / det;
+    if !((-0.5..=1.5).contains(&xi) && (-0.5..=1.5).contains(&eta)) {
+        return Some((xi, eta, bilinear_weights(xi, eta)));
+    }
+    if let Some((xi, eta)) = inverse_bilinear(q, tx, ty) {
+        return Some((xi, eta, bilinear_weights(xi, eta)));
+    }
+    const EDGE: f64 = -1e-12;
+    for t in [[0, 1, 2], [0, 2, 3]] {
+        if let Some(l) = barycentric(q, t, tx, ty) {
+            if l.iter().all(|&v| v >= EDGE) {
+                let mut w = [0.0; 4];
+                for (c, v) in t.iter().zip(l) {
+                    w[*c] = v;
+                }
+                return Some((0.5, 0.5, w));
+            }
+        }
+    }
+    Some((xi, eta, bilinear_weights(xi, eta)))
+}
+
+const MAX_WALK: usize = 64;
+const INSIDE: f64 = 1e-12;
+
+/// Interpolates the markers' `Ā` at every canonical fixed node into `abar`
+/// (ghosts filled), updating the walk caches. Returns the longest walk, or
+/// `Err(node)` for a node no quadrilateral could be inverted for.
+fn interpolate(
+    grid: &Grid,
+    m: &mut Markers,
+    mean: [f64; 2],
+    abar: &mut [f64],
+) -> Result<usize, usize> {
+    let nxn = grid.x.len(Stagger::Node);
+    let (ax, ay) = (m.ax, m.ay);
+    let cx = grid.x.canonical(Stagger::Node).start;
+    let cy = grid.y.canonical(Stagger::Node).start;
+    let mut cache = std::mem::take(&mut m.cache);
+    let mk = &*m;
+    let result: Result<Vec<(usize, usize, f64)>, usize> = cache
+        .par_chunks_mut(ax.count)
+        .enumerate()
+        .map(|(j, row)| {
+            let ty = ay.lo + j as f64 * ay.d;
+            let mut out = Vec::with_capacity(row.len());
+            for (i, c) in row.iter_mut().enumerate() {
+                let tx = ax.lo + i as f64 * ax.d;
+                let (mut a, mut b) = *c;
+                let mut walked = 0;
+                let value = loop {
+                    let q = mk.quad(a, b, mean);
+                    let Some((xi, eta, w)) = locate(&q, tx, ty) else {
+                        return Err(j * ax.count + i);
+                    };
+                    let da = if xi < -INSIDE {
+                        -1
+                    } else if xi > 1.0 + INSIDE {
+                        1
+                    } else {
+                        0
+                    };
+                    let db = if eta < -INSIDE {
+                        -1
+                    } else if eta > 1.0 + INSIDE {
+                        1
+                    } else {
+                        0
+                    };
+                    let (na, nb) = (ax.step(a, da), ay.step(b, db));
+                    if (na, nb) == (a, b) {
+                        break w[0] * q[0].2 + w[1] * q[1].2 + w[2] * q[2].2 + w[3] * q[3].2;
+                    }
+                    a = na;
+                    b = nb;
+                    walked += 1;
+                    if walked > MAX_WALK {
+                        return Err(j * ax.count + i);
+                    }
+                };
+                *c = (a, b);
+                out.push((walked, i, value));
+            }
+            Ok(out
+                .into_iter()
+                .map(|(w, i, v)| (w, j * nxn + i, v))
+                .collect::<Vec<_>>())
+        })
+        .collect::<Result<Vec<_>, usize>>()
+        .map(|rows| rows.into_iter().flatten().collect());
+    m.cache = cache;
+    let vals = result?;
+    let mut longest = 0;
+    for (w, k, v) in vals {
+        longest = longest.max(w);
+        // Marker-grid row/column (j, i) is fixed node (cx + i, cy + j).
+        let (i, j) = (k % nxn, k / nxn);
+        abar[(cy + j) * nxn + cx + i] = v;
+    }
+    grid.fill(Stagger::Node, abar, None);
+    Ok(longest)
+}
+
+/// Smallest corner sine, longest edge (in cells) and smallest corner area
+/// (in cells) over all quadrilaterals; a fold gives a sine ≤ 0.
+fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
+    let (ax, ay) = (m.ax, m.ay);
+    let cell = ax.d * ay.d;
+    (0..ay.quads())
+        .into_par_iter()
+        .map(|b| {
+            let (mut smin, mut lmax, mut amin) = (1.0f64, 0.0f64, f64::INFINITY);
+            for a in 0..ax.quads() {
+                let q = m.quad(a as i64, b as i64, [0.0, 0.0]);
+                for c in 0..4 {
+                    let (p, n, o) = (q[c], q[(c + 1) % 4], q[(c + 3) % 4]);
+                    let e1 = (n.0 - p.0, n.1 - p.1);
+                    let e2 = (o.0 - p.0, o.1 - p.1);
+                    let (l1, l2) = (e1.0.hypot(e1.1), e2.0.hypot(e2.1));
+                    let cross = e1.0 * e2.1 - e1.1 * e2.0;
+                    smin = smin.min(if l1 * l2 > 0.0 {
+                        cross / (l1 * l2)
+                    } else {
+                        -1.0
+                    });
+                    lmax = lmax.max(l1);
+                    amin = amin.min(cross / cell);
+                }
+            }
+            (smin, lmax / d, amin)
+        })
+        .reduce(
+            || (1.0, 0.0, f64::INFINITY),
+            |a, b| (a.0.min(b.0), a.1.max(b.1), a.2.min(b.2)),
+        )
+}
+
+#[derive(Debug)]
+struct MovingRuntime {
+    mean: [f64; 2],
+    remap: Remap,
+    markers: Markers,
+    remaps: u64,
+    forced_remaps: u64,
+    steps_since_remap: u64,
+    longest_walk: usize,
+    /// `Ā` on the fixed nodes (the last interpolation).
+    abar: Vec<f64>,
+    vel: (Vec<f64>, Vec<f64>),
+    wrapped: (Vec<f64>, Vec<f64>),
+}
+
+impl MovingRuntime {
+    /// Resets the markers to the fixed nodes, carrying the interpolated `A_z`.
+    fn reset(&mut self, grid: &Grid) {
+        let abar = &self.abar;
+        let mean = self.mean;
+        self.markers = Markers::at_nodes(grid, |x, y| {
+            let i = ((x - grid.x.lo) / grid.x.d).round() as usize + crate::grid::GHOST;
+            let j = ((y - grid.y.lo) / grid.y.d).round() as usize + crate::grid::GHOST;
+            abar[grid.index(Stagger::Node, i, j)] + mean[0] * y - mean[1] * x
+        });
+        self.steps_since_remap = 0;
+    }
+}
+
+impl MagneticRuntime for MovingRuntime {
+    fn project(
+        &mut self,
+        ctx: &MagneticContext,
+        _particles: &Particles,
+        state: &mut GridState,
+    ) -> Result<(), SimulationError> {
+        let grid = ctx.grid;
+        match interpolate(grid, &mut self.markers, self.mean, &mut self.abar) {
+            Ok(w) => self.longest_walk = self.longest_walk.max(w),
+            Err(k) => {
+                let (i, j) = (k % self.markers.ax.count, k / self.markers.ax.count);
+                return Err(SimulationError {
+                    step: 0,
+                    time: ctx.time,
+                    place: format!(
+                        "fixed node ({i}, {j}) at ({:.4}, {:.4})",
+                        grid.x.lo + i as f64 * grid.x.d,
+                        grid.y.lo + j as f64 * grid.y.d
+                    ),
+                    quantity: "moving-grid quadrilateral containing the node".into(),
+                    value: f64::NAN,
+                    hint: "the marker grid folded within one step: lower the CFL number or remap more often (raise magnetic.remap.min_sine, lower magnetic.remap.max_stretch, or set magnetic.remap.every)".into(),
+                });
+            }
+        }
+        super::publish_potential(grid, &self.abar, self.mean, state);
+        Ok(())
+    }
+
+    fn advance(
+        &mut self,
+        ctx: &MagneticContext,
+        _particles: &mut Particles,
+        state: &GridState,
+    ) -> Result<(), SimulationError> {
+        let grid = ctx.grid;
+        let m = &mut self.markers;
+        let n = m.x.len();
+        let (wx, wy) = &mut self.wrapped;
+        wx.clear();
+        wy.clear();
+        wx.extend(m.x.iter().map(|&x| m.ax.wrap(x)));
+        wy.extend(m.y.iter().map(|&y| m.ay.wrap(y)));
+        let (vx, vy) = &mut self.vel;
+        vx.resize(n, 0.0);
+        vy.resize(n, 0.0);
+        ctx.transfers.gather(
+            grid,
+            Stagger::Node,
+            (wx, wy),
+            &[&state.node_ul, &state.node_vl],
+            &mut [vx, vy],
+        );
+        for k in 0..n {
+            m.x[k] += ctx.dt * vx[k];
+            m.y[k] += ctx.dt * vy[k];
+        }
+        self.steps_since_remap += 1;
+        let (sine, stretch, area) = distortion(m, grid.x.d.min(grid.y.d));
+        let r = self.remap;
+        let due = r.every.is_some_and(|e| self.steps_since_remap >= e);
+        if sine <= 0.0 || sine < r.min_sine || stretch > r.max_stretch || area < r.min_area || due {
+            // Interpolate A at the fixed nodes from the moved markers, then
+            // restart the markers there.
+            if interpolate(grid, &mut self.markers, self.mean, &mut self.abar).is_err() {
+                self.forced_remaps += 1;
+                // The moved grid cannot be inverted everywhere: keep the
+                // last interpolation (one step old) rather than fail.
+            }
+            self.reset(grid);
+            self.remaps += 1;
+        }
+        Ok(())
+    }
+
+    fn counters(&self) -> BTreeMap<String, f64> {
+        BTreeMap::from([
+            ("remaps".to_string(), self.remaps as f64),
+            (
+                "remaps_from_last_field".to_string(),
+                self.forced_remaps as f64,
+            ),
+            ("longest_walk".to_string(), self.longest_walk as f64),
+        ])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Boundary;
+
+    /// Bilinear interpolation on a distorted marker grid reproduces a linear
+    /// `A_z` exactly (to round-off), periodic mean field included.
+    #[test]
+    fn reproduces_linear_potential_on_a_distorted_grid() {
+        for b in [Boundary::Periodic, Boundary::Wall] {
+            let grid = Grid::new(Axis::new(12, -1.0, 1.0, b, b), Axis::new(8, 0.0, 1.0, b, b));
+            // A linear A: the mean-field part when periodic, else plain.
+            let (mean, lin) = if b == Boundary::Periodic {
+                ([0.4, -0.7], [0.0, 0.0])
+            } else {
+                ([0.0, 0.0], [0.4, -0.7])
+            };
+            let a = |x: f64, y: f64| 0.3 + lin[0] * y - lin[1] * x + mean[0] * y - mean[1] * x;
+            let mut m = Markers::at_nodes(&grid, a);
+            // Distort smoothly (a wobble that respects the periods) and
+            // translate by a few cells along periodic axes; the markers then
+            // carry A at their new (unwrapped) positions.
+            let pi = std::f64::consts::PI;
+            for k in 0..m.x.len() {
+                let (x, y) = (m.x[k], m.y[k]);
+                let wob = 0.3 * grid.x.d * (pi * x).sin() * (2.0 * pi * y).cos();
+                if b == Boundary::Periodic {
+                    m.x[k] = x + 0.37 + 0.8 * grid.x.d * (2.0 * pi * y).sin() + wob;
+                    m.y[k] = y + 0.21 + wob;
+                } else {
+                    m.x[k] = x + wob;
+                }
+                m.a[k] = a(m.x[k], m.y[k]);
+            }
+            let mut abar = grid.field(Stagger::Node);
+            for _ in 0..2 {
+                interpolate(&grid, &mut m, mean, &mut abar).unwrap();
+            }
+            let mut field = crate::state::CellVector {
+                x: grid.field(Stagger::Cell),
+                y: grid.field(Stagger::Cell),
+            };
+            crate::mhd::curl(&grid, &abar, mean, &mut field);
+            for j in grid.y.canonical(Stagger::Node) {
+                for i in grid.x.canonical(Stagger::Node) {
+                    let (x, y) = (
+                        grid.x.position(i, Stagger::Node),
+                        grid.y.position(j, Stagger::Node),
+                    );
+                    let want = 0.3 + lin[0] * y - lin[1] * x;
+                    let got = abar[grid.index(Stagger::Node, i, j)];
+                    assert!(
+                        (got - want).abs() < 1e-12,
+                        "{b:?} ({x}, {y}): {got} vs {want}"
+                    );
+                }
+            }
+            let total = [mean[0] + lin[0], mean[1] + lin[1]];
+            for j in grid.y.canonical(Stagger::Cell) {
+                for i in grid.x.canonical(Stagger::Cell) {
+                    let k = grid.index(Stagger::Cell, i, j);
+                    assert!((field.x[k] - total[0]).abs() < 1e-11, "{b:?}");
+                    assert!((field.y[k] - total[1]).abs() < 1e-11, "{b:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn distortion_sees_shear_and_folds() {
+        let grid = Grid::new(
+            Axis::new(8, 0.0, 1.0, Boundary::Wall, Boundary::Wall),
+            Axis::new(8, 0.0, 1.0, Boundary::Wall, Boundary::Wall),
+        );
+        let mut m = Markers::at_nodes(&grid, |_, _| 0.0);
+        let (s, l, a) = distortion(&m, grid.x.d);
+        assert!((s - 1.0).abs() < 1e-12 && (l - 1.0).abs() < 1e-12 && (a - 1.0).abs() < 1e-12);
+        // Shear x += 3y: corner sine 1/√10.
+        for k in 0..m.x.len() {
+            m.x[k] += 3.0 * m.y[k];
+        }
+        let (s, _, _) = distortion(&m, grid.x.d);
+        assert!((s - 1.0 / 10f64.sqrt()).abs() < 1e-9, "{s}");
+        m.x[9] += 2.0 * grid.x.d; // folds its quadrilaterals
+        assert!(distortion(&m, grid.x.d).0 <= 0.0);
+    }
+}

@@ -1,0 +1,154 @@
+//! Brio–Wu MHD shock tube along x (a strip periodic in y): a Riemann
+//! problem whose solution holds a compound wave, so no closed form; the
+//! error `density_l1` is measured against a converged run of ours stored
+//! under `tests/reference/` when the run ends at its time (t = 0.1).
+//! The uniform `B_x` is the explicit mean field; `B_y` jumps at `x₀`, so
+//! `Ā_z = −B_y (x − x₀)` on each side (continuous, a kink at `x₀`).
+
+use crate::error::ScenarioError;
+use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::register_plugin;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+use super::reference::Reference;
+use super::require_positive;
+
+/// One side: `[ρ, p, B_y]`.
+type Side = [f64; 3];
+
+/// `{"type": "brio_wu", "left": [1, 1, 1], "right": [0.125, 0.1, -1], "b_x": 0.75, "x0": 0.5}`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BrioWu {
+    /// Left state `[ρ, p, B_y]`.
+    #[serde(default = "d_left")]
+    pub left: Side,
+    /// Right state `[ρ, p, B_y]`.
+    #[serde(default = "d_right")]
+    pub right: Side,
+    /// Uniform `B_x`.
+    #[serde(default = "d_bx")]
+    pub b_x: f64,
+    /// Position of the initial discontinuity.
+    #[serde(default = "d_x0")]
+    pub x0: f64,
+}
+
+fn d_left() -> Side {
+    [1.0, 1.0, 1.0]
+}
+fn d_right() -> Side {
+    [0.125, 0.1, -1.0]
+}
+fn d_bx() -> f64 {
+    0.75
+}
+fn d_x0() -> f64 {
+    0.5
+}
+
+#[typetag::serde(name = "brio_wu")]
+impl Problem for BrioWu {
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn ProblemRuntime>, ScenarioError> {
+        require_positive(&[
+            ("problem.left[0] (density)", self.left[0]),
+            ("problem.left[1] (pressure)", self.left[1]),
+            ("problem.right[0] (density)", self.right[0]),
+            ("problem.right[1] (pressure)", self.right[1]),
+        ])?;
+        let g = ctx.grid;
+        if g.x.periodic() || !g.y.periodic() {
+            return Err(ScenarioError::invalid(
+                "boundaries",
+                "must be outflow (or wall) at the ends of the tube and periodic along y",
+                "set left/right to \"outflow\" and bottom/top to \"periodic\"",
+            ));
+        }
+        if !(self.x0 > g.x.lo && self.x0 < g.x.hi()) {
+            return Err(ScenarioError::invalid(
+                "problem.x0",
+                format!("is {}: outside the tube", self.x0),
+                "put the discontinuity inside the domain",
+            ));
+        }
+        // The fastest waves (fast magnetosonic, each side) must not reach
+        // the ends: their conditions are not part of the problem.
+        let gamma = ctx.gamma;
+        let fast = |s: &Side| ((gamma * s[1] + s[2] * s[2] + self.b_x * self.b_x) / s[0]).sqrt();
+        let reach = 1.1 * ctx.t_end * fast(&self.left).max(fast(&self.right));
+        if self.x0 - reach < g.x.lo || self.x0 + reach > g.x.hi() {
+            return Err(ScenarioError::invalid(
+                "time.t_end",
+                format!(
+                    "is {}: the fast waves reach the ends of the tube",
+                    ctx.t_end
+                ),
+                "end the run earlier or lengthen the tube",
+            ));
+        }
+        Ok(Box::new(BrioWuRuntime {
+            cfg: self.clone(),
+            reference: Reference::brio_wu(),
+        }))
+    }
+}
+
+register_plugin!(
+    Problem,
+    "brio_wu",
+    "Brio–Wu MHD shock tube along x; error: density L1 against a stored converged run",
+    r#"{"type": "brio_wu", "left": [1.0, 1.0, 1.0], "right": [0.125, 0.1, -1.0], "b_x": 0.75, "x0": 0.5}"#
+);
+
+#[derive(Debug)]
+struct BrioWuRuntime {
+    cfg: BrioWu,
+    reference: Option<Reference>,
+}
+
+impl InitialField for BrioWuRuntime {
+    fn mean_field(&self) -> [f64; 2] {
+        [self.cfg.b_x, 0.0]
+    }
+    fn vector_potential(&self, x: f64, _y: f64) -> f64 {
+        let by = if x < self.cfg.x0 {
+            self.cfg.left[2]
+        } else {
+            self.cfg.right[2]
+        };
+        -by * (x - self.cfg.x0)
+    }
+    fn field(&self, x: f64, _y: f64) -> [f64; 2] {
+        let by = if x < self.cfg.x0 {
+            self.cfg.left[2]
+        } else {
+            self.cfg.right[2]
+        };
+        [self.cfg.b_x, by]
+    }
+}
+
+impl ProblemRuntime for BrioWuRuntime {
+    fn initial_state(&self, x: f64, _y: f64) -> FluidState {
+        let s = if x < self.cfg.x0 {
+            self.cfg.left
+        } else {
+            self.cfg.right
+        };
+        FluidState {
+            rho: s[0],
+            u: 0.0,
+            v: 0.0,
+            p: s[1],
+        }
+    }
+
+    fn magnetic(&self) -> Option<&dyn InitialField> {
+        Some(self)
+    }
+
+    fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
+        super::reference::density_errors(self.reference.as_ref(), obs)
+    }
+}

@@ -1,0 +1,92 @@
+//! Orszag–Tang vortex: a periodic box of supersonic vortices and a
+//! field of two scales, turning into interacting MHD shocks. No closed-form
+//! solution: the error `density_l1` is measured against a converged run of
+//! ours stored under `tests/reference/` (see [`super::reference`]), when the
+//! run ends at the reference's time.
+
+use crate::error::ScenarioError;
+use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::register_plugin;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+
+use super::reference::Reference;
+use super::require_periodic;
+
+/// `{"type": "orszag_tang"}` on the unit box (γ = 5/3).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrszagTang {}
+
+#[typetag::serde(name = "orszag_tang")]
+impl Problem for OrszagTang {
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn ProblemRuntime>, ScenarioError> {
+        require_periodic(ctx.grid, "the vortex fills a periodic box")?;
+        let g = ctx.grid;
+        if (g.x.length() - 1.0).abs() > 1e-12 || (g.y.length() - 1.0).abs() > 1e-12 {
+            return Err(ScenarioError::invalid(
+                "domain",
+                format!(
+                    "is {} × {}: the vortex is defined on a unit box",
+                    g.x.length(),
+                    g.y.length()
+                ),
+                "use x and y ranges of length 1, e.g. [0, 1]",
+            ));
+        }
+        Ok(Box::new(OtRuntime {
+            lo: [g.x.lo, g.y.lo],
+            reference: Reference::orszag_tang(),
+        }))
+    }
+}
+
+register_plugin!(
+    Problem,
+    "orszag_tang",
+    "Orszag–Tang vortex on the periodic unit box; error: density L1 against a stored converged run",
+    r#"{"type": "orszag_tang"}"#
+);
+
+#[derive(Debug)]
+struct OtRuntime {
+    lo: [f64; 2],
+    reference: Option<Reference>,
+}
+
+const B0: f64 = 0.282_094_791_773_878_14; // 1/√(4π)
+
+impl InitialField for OtRuntime {
+    fn mean_field(&self) -> [f64; 2] {
+        [0.0, 0.0]
+    }
+    fn vector_potential(&self, x: f64, y: f64) -> f64 {
+        let (x, y) = (x - self.lo[0], y - self.lo[1]);
+        B0 * ((4.0 * PI * x).cos() / (4.0 * PI) + (2.0 * PI * y).cos() / (2.0 * PI))
+    }
+    fn field(&self, x: f64, y: f64) -> [f64; 2] {
+        let (x, y) = (x - self.lo[0], y - self.lo[1]);
+        [-B0 * (2.0 * PI * y).sin(), B0 * (4.0 * PI * x).sin()]
+    }
+}
+
+impl ProblemRuntime for OtRuntime {
+    fn initial_state(&self, x: f64, y: f64) -> FluidState {
+        let (x, y) = (x - self.lo[0], y - self.lo[1]);
+        FluidState {
+            rho: 25.0 / (36.0 * PI),
+            u: -(2.0 * PI * y).sin(),
+            v: (2.0 * PI * x).sin(),
+            p: 5.0 / (12.0 * PI),
+        }
+    }
+
+    fn magnetic(&self) -> Option<&dyn InitialField> {
+        Some(self)
+    }
+
+    fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
+        super::reference::density_errors(self.reference.as_ref(), obs)
+    }
+}

@@ -1,0 +1,227 @@
+//! MHD: the magnetic strategies on the shipped magnetic problems.
+//!
+//! Resolutions are the smallest that discriminate; the headline
+//! figures (field loop at 128×64 to t = 2) are run at full size.
+
+mod common;
+
+use common::{error, run_scenario};
+use flipmhd::run::Summary;
+
+const VECTOR_POTENTIALS: [&str; 2] = ["vector_potential_moving_grid", "particle_vector_potential"];
+
+fn magnetic(s: &Summary) -> &flipmhd::run::MagneticSummary {
+    s.magnetic
+        .as_ref()
+        .expect("a magnetic run reports its field")
+}
+
+fn with_strategy(name: &str, strategy: &str, extra: &[&str]) -> Summary {
+    let set = format!("magnetic={{\"type\": \"{strategy}\"}}");
+    let mut o = vec![set.as_str()];
+    o.extend_from_slice(extra);
+    run_scenario(name, &o)
+}
+
+/// The field loop at 128×64 to t = 2: both vector-potential strategies keep
+/// `∇·B` at round-off (the curl of any nodal potential is solenoidal in the
+/// measured sense, so 1e-12 is a loose round-off bound); the moving grid
+/// keeps at least 95% of the magnetic energy (Athena++ keeps 79% here). A
+/// uniform flow moves the markers rigidly, so the interpolation error is
+/// one bilinear interpolation, not an accumulation.
+#[test]
+fn field_loop_keeps_div_b_at_round_off_and_the_energy() {
+    for strategy in VECTOR_POTENTIALS {
+        let s = with_strategy("field_loop.json", strategy, &[]);
+        let m = magnetic(&s);
+        assert!(m.div_b_max_rel <= 1e-12, "{strategy}: {}", m.div_b_max_rel);
+        let ratio = error(&s, "magnetic_energy_ratio");
+        assert!((0.95..=1.05).contains(&ratio), "{strategy}: {ratio}");
+        assert!(
+            error(&s, "az_l1").is_finite() && error(&s, "b_l1") < 0.2,
+            "{:?}",
+            s.errors
+        );
+        // A weak loop in a uniform flow: energy is conserved to round-off.
+        assert!(
+            s.conservation.energy_rel < 1e-12,
+            "{strategy}: {:?}",
+            s.conservation
+        );
+    }
+}
+
+/// In the Orszag–Tang flow the uncleaned moments' `∇·B` grows by orders of
+/// magnitude while every other strategy keeps it at round-off (vector
+/// potentials) or at the Poisson tolerance (projection; 1e-10 relative
+/// residual of the node divergence gives well below 1e-8 in the measure).
+#[test]
+fn uncleaned_div_b_grows_where_the_others_do_not() {
+    let extra = ["grid.nx=32", "grid.ny=32", "time.t_end=0.3"];
+    let mut max = Vec::new();
+    for strategy in [
+        "vector_potential_moving_grid",
+        "particle_vector_potential",
+        "projection_poisson",
+        "uncleaned",
+    ] {
+        let s = with_strategy("orszag_tang.json", strategy, &extra);
+        max.push((strategy, magnetic(&s).div_b_max_rel));
+    }
+    let (vp, pp, proj, unc) = (max[0].1, max[1].1, max[2].1, max[3].1);
+    assert!(vp < 1e-12 && pp < 1e-12, "{max:?}");
+    assert!(proj < 1e-8, "{max:?}");
+    assert!(unc > 1e-2, "{max:?}");
+    assert!(unc > 1e6 * vp.max(pp).max(proj), "{max:?}");
+}
+
+fn history_column(dir: &std::path::Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(dir.join("history.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let c = head.iter().position(|h| *h == name).expect("column");
+    lines
+        .map(|l| l.split(',').nth(c).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// The growth itself, from the history: the uncleaned `∇·B` starts small
+/// (the projection of a smooth field) and grows more than 100-fold.
+#[test]
+fn uncleaned_div_b_history_grows() {
+    let loaded = common::load(
+        "orszag_tang.json",
+        &[
+            "grid.nx=32",
+            "grid.ny=32",
+            "time.t_end=0.3",
+            "magnetic.type=uncleaned",
+        ],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = flipmhd::run::RunOptions::for_scenario(&loaded.scenario);
+    opts.out_dir = dir.path().to_path_buf();
+    opts.progress = false;
+    opts.snapshots = false;
+    flipmhd::run::run(&loaded, &opts).unwrap();
+    let d = history_column(dir.path(), "div_b_max_rel");
+    let (first, last) = (d[0], *d.last().unwrap());
+    assert!(last > 100.0 * first, "{first} -> {last}");
+}
+
+/// Orszag–Tang at 64² to t = 0.5 and the rotor at 64² to t = 0.15 complete
+/// with positive density and pressure for both vector-potential
+/// strategies. The total energy is conserved to truncation error (the
+/// field's energy follows the strategy, not an adjoint of the force): under
+/// 3% (measured 0.3–1.3%).
+#[test]
+fn orszag_tang_and_rotor_stay_positive() {
+    for strategy in VECTOR_POTENTIALS {
+        for (name, extra) in [
+            ("orszag_tang.json", ["grid.nx=64", "grid.ny=64"]),
+            ("rotor.json", ["grid.nx=64", "grid.ny=64"]),
+        ] {
+            let s = with_strategy(name, strategy, &extra);
+            assert_eq!(s.status, "completed");
+            assert!(
+                s.health.min_density > 0.0 && s.health.min_pressure > 0.0,
+                "{name} {strategy}: {:?}",
+                s.health
+            );
+            assert!(
+                s.conservation.energy_rel < 0.03,
+                "{name} {strategy}: {:?}",
+                s.conservation
+            );
+            assert!(magnetic(&s).div_b_max_rel < 1e-12);
+        }
+    }
+}
+
+/// Brio–Wu converges to the stored reference (our run at 2048 cells): the
+/// density L1 error falls from 128 to 256 to 512 cells (measured 1.50e-2,
+/// 9.9e-3, 6.8e-3).
+#[test]
+fn brio_wu_converges_to_the_reference() {
+    let e: Vec<f64> = [128, 256, 512]
+        .iter()
+        .map(|n| {
+            error(
+                &run_scenario("brio_wu.json", &[&format!("grid.nx={n}")]),
+                "density_l1",
+            )
+        })
+        .collect();
+    assert!(e[1] < 0.85 * e[0] && e[2] < 0.85 * e[1], "{e:?}");
+    assert!(e[2] < 1e-2, "{e:?}");
+}
+
+/// Linear fast and slow waves: the RMS L1 error after one period falls with
+/// resolution at an order of at least 1.2 (measured 1.4–1.7 for the fast
+/// wave; the kernel projection is second order, the particle sampling of a
+/// 1e-6 perturbation adds a lower-order part).
+#[test]
+fn linear_waves_converge() {
+    for name in ["linear_wave.json", "linear_wave_slow.json"] {
+        let e: Vec<f64> = [8, 16, 32]
+            .iter()
+            .map(|&n| {
+                let (nx, ny) = (format!("grid.nx={}", 2 * n), format!("grid.ny={n}"));
+                error(&run_scenario(name, &[&nx, &ny]), "rms_l1")
+            })
+            .collect();
+        for w in e.windows(2) {
+            let order = (w[0] / w[1]).log2();
+            assert!(order > 1.2, "{name}: errors {e:?}");
+        }
+    }
+}
+
+/// MHD Kelvin–Helmholtz at 64²: a field along the flow slows the growth by
+/// the factor Chandrasekhar's incompressible theory gives (5.06 / 5.92 =
+/// 0.855 at B_x = 0.3; measured 0.83, within 10%), and a field above the
+/// threshold (B_x = 0.7 > 0.577) stops it (the seed decays: measured 0.8 of
+/// its amplitude at t = 1, against 17× growth at B_x = 0.3).
+#[test]
+fn magnetic_tension_slows_and_stops_kelvin_helmholtz() {
+    let res = ["grid.nx=64", "grid.ny=64"];
+    let run = |b: &str, extra: &[&str]| {
+        let bx = format!("problem.b_x={b}");
+        let mut o = vec![bx.as_str()];
+        o.extend_from_slice(&res);
+        o.extend_from_slice(extra);
+        run_scenario("mhd_kelvin_helmholtz.json", &o)
+    };
+    let hydro = error(&run("0.0", &["magnetic.type=none"]), "growth_rate");
+    let weak = run("0.3", &[]);
+    let ratio = error(&weak, "growth_rate") / hydro;
+    let theory = error(&weak, "growth_rate_theory_incompressible")
+        / (4.0 * std::f64::consts::PI * 2f64.sqrt() / 3.0);
+    assert!(
+        (ratio / theory - 1.0).abs() < 0.1,
+        "ratio {ratio} vs theory {theory}"
+    );
+    let strong = run("0.7", &[]);
+    assert!(
+        error(&strong, "amplitude_growth") < 1.5,
+        "{:?}",
+        strong.errors
+    );
+    assert!(error(&weak, "amplitude_growth") > 5.0, "{:?}", weak.errors);
+}
+
+/// Orszag–Tang converges to the stored reference (our run at 512²): the
+/// density L1 error at t = 0.5 halves from 32² to 64² (measured 2.4e-2 at
+/// 64², 1.1e-2 at 128²).
+#[test]
+fn orszag_tang_converges_to_the_reference() {
+    let e: Vec<f64> = [32, 64]
+        .iter()
+        .map(|n| {
+            let (nx, ny) = (format!("grid.nx={n}"), format!("grid.ny={n}"));
+            error(&run_scenario("orszag_tang.json", &[&nx, &ny]), "density_l1")
+        })
+        .collect();
+    assert!(e[1] < 0.75 * e[0], "{e:?}");
+    assert!(e[1] < 0.04, "{e:?}");
+}
