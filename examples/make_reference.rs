@@ -6,7 +6,7 @@
 //!
 //! The shipped references:
 //! - `tests/reference/orszag_tang.json`: `-- scenarios/orszag_tang.json tests/reference/orszag_tang.json 64 64 --set grid.nx=512 --set grid.ny=512`
-//! - `tests/reference/brio_wu.json`: `-- scenarios/brio_wu.json tests/reference/brio_wu.json 512 1 --set grid.nx=4096`
+//! - `tests/reference/brio_wu.json`: `-- scenarios/brio_wu.json tests/reference/brio_wu.json 512 1 --set grid.nx=2048`
 
 use anyhow::{bail, Context};
 use flipmhd::grid::Stagger;
@@ -49,7 +49,7 @@ fn main() -> anyhow::Result<()> {
         .context("the stored grid must divide the run's grid")?;
     let r = Reference {
         made_by: format!(
-            "cargo run --release --example make_reference -- {} {} {} {} {} ({} x {} cells, {} steps, {:.0} s on the development machine, flipmhd {})",
+            "cargo run --release --example make_reference -- {} {} {} {} {} ({} x {} cells, {} steps, {:.0} s on {} thread(s) of the development machine, flipmhd {})",
             scenario,
             out,
             nx,
@@ -59,6 +59,7 @@ fn main() -> anyhow::Result<()> {
             g.y.n,
             sim.step,
             started.elapsed().as_secs_f64(),
+            rayon::current_num_threads(),
             env!("CARGO_PKG_VERSION")
         ),
         time: sim.time,

@@ -162,6 +162,10 @@ pub fn compare(
             label.push(format!("{}={}", v.key, v.values[k]));
         }
         let loaded = Scenario::load(scenario, &sets)?;
+        // Build every plugin too (as `flipmhd check` does), so a bad
+        // combination is refused before any run starts.
+        crate::step::Simulation::new(&loaded.scenario)
+            .map_err(|e| anyhow::anyhow!("variant {}: {e}", label.join(", ")))?;
         plans.push((label.join(", "), loaded));
     }
     std::fs::create_dir_all(&opts.out_dir)
@@ -207,6 +211,19 @@ pub fn compare(
                         .unwrap_or(f64::NAN),
                 }
             }
+            Err(crate::run::RunError::Scenario(e)) => Row {
+                variant: label.clone(),
+                status: "failed".into(),
+                failure: Some(e.to_string()),
+                errors: BTreeMap::new(),
+                div_b_max_rel: None,
+                magnetic_energy_ratio: None,
+                energy_rel: None,
+                steps: 0,
+                wall_seconds: 0.0,
+                particle_steps_per_second: 0.0,
+            },
+            // An output that cannot be written ends the comparison.
             Err(e) => return Err(e.into()),
         };
         rows.push(row);
@@ -253,13 +270,19 @@ pub fn markdown(rows: &[Row], command: &str) -> String {
     for r in rows {
         s.push_str(&format!("| {} | {} | ", r.variant, r.status));
         for k in &keys {
-            s.push_str(&format!("{} | ", num(r.errors.get(k).copied())));
+            let v = r.errors.get(k).copied();
+            // Ratios near 1 need their digits, not an exponent.
+            let cell = match v {
+                Some(x) if k.contains("ratio") && x.is_finite() => format!("{x:.6}"),
+                _ => num(v),
+            };
+            s.push_str(&format!("{cell} | "));
         }
         s.push_str(&format!(
             "{} | {} | {} | {} | {:.2} | {:.3e} |\n",
             num(r.div_b_max_rel),
             r.magnetic_energy_ratio
-                .map_or("–".into(), |v| format!("{v:.5}")),
+                .map_or("–".into(), |v| format!("{v:.6}")),
             num(r.energy_rel),
             r.steps,
             r.wall_seconds,

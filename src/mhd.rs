@@ -24,8 +24,9 @@ use crate::grid::{Grid, Stagger};
 use crate::state::CellVector;
 
 /// Cell field of `B = ∇ × (Ā ẑ) + B̄` from the node potential `a` (ghost
-/// layers filled), with ghost cells filled as the boundaries dictate (walls
-/// mirror `B` as a conductor would: normal component odd).
+/// layers filled), with ghost cells filled periodically or by even mirror
+/// images (both components): a uniform field across a wall or an outflow
+/// side then exerts no force at the boundary nodes.
 pub fn curl(grid: &Grid, a: &[f64], mean: [f64; 2], b: &mut CellVector) {
     let nxc = grid.x.len(Stagger::Cell);
     let nxn = grid.x.len(Stagger::Node);
@@ -39,8 +40,16 @@ pub fn curl(grid: &Grid, a: &[f64], mean: [f64; 2], b: &mut CellVector) {
             b.y[k] = mean[1] - hx * (a[n10] + a[n11] - a[n00] - a[n01]);
         }
     }
-    grid.fill(Stagger::Cell, &mut b.x, Some(0));
-    grid.fill(Stagger::Cell, &mut b.y, Some(1));
+    fill_field(grid, b);
+}
+
+/// Fills the ghost cells of a cell field `B`: periodic images, or even
+/// mirror images of both components at walls and outflow sides (a flipped
+/// normal component would put a spurious along-wall stress `B_x B_y` on the
+/// wall nodes).
+pub fn fill_field(grid: &Grid, b: &mut CellVector) {
+    grid.fill(Stagger::Cell, &mut b.x, None);
+    grid.fill(Stagger::Cell, &mut b.y, None);
 }
 
 /// Node divergence `G·B` of a cell vector (ghost cells filled) at node `(i, j)` (storage indices).

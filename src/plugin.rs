@@ -68,6 +68,11 @@ pub trait GridSolverRuntime: Send + Sync + Debug {
     fn limiter_uses(&self) -> u64 {
         0
     }
+    /// Counts of the solver's own safeguards, reported under
+    /// `health.solver` in `summary.json`.
+    fn counters(&self) -> BTreeMap<String, f64> {
+        BTreeMap::new()
+    }
 }
 
 // ---------------------------------------------------------------- volume update

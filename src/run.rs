@@ -82,6 +82,10 @@ pub struct Health {
     pub floors: FloorCounts,
     /// Limiter uses (grid solver), counted like floors.
     pub limiters_used: u64,
+    /// The grid solver's own safeguards (`explicit_lagrangian`:
+    /// `viscosity_dropped_cell_steps`, cells whose viscosity was dropped for
+    /// a step because the flow turned from compression within it).
+    pub solver: BTreeMap<String, f64>,
 }
 
 /// The machine-readable result of a run (`summary.json`).
@@ -552,11 +556,20 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     } else {
         BTreeMap::new()
     };
-    let warnings = errors
+    let mut warnings: Vec<String> = errors
         .iter()
         .filter(|(_, v)| !v.is_finite())
         .map(|(k, v)| format!("error measure `{k}` is {v}: the problem could not compute it (for a fitted rate, check that its fit_window and fit_growth are reached within the run)"))
         .collect();
+    let counters = sim.magnetic_counters();
+    if let Some(&n) = counters.get("remaps_from_last_field") {
+        if n > 0.0 {
+            warnings.push(format!("the moving grid could not be inverted {n} times when it was remapped: those remaps restarted from the previous step's field (one step of advection of A_z lost each time); lower the CFL number or remap earlier (magnetic.remap)"));
+        }
+    }
+    if sim.magnetic_record.is_some() && sim.open_boundaries {
+        warnings.push("energy_rel does not account the Poynting flux through outflow sides (nor the Lorentz force's work there): in this magnetic scene it is not a conservation check".into());
+    }
     let summary = Summary {
         warnings,
         scenario: scn.name.clone(),
@@ -588,6 +601,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             floors_used: sim.floor_counts.total(),
             floors: sim.floor_counts,
             limiters_used: sim.limiter_uses(),
+            solver: sim.solver_counters(),
         },
         errors,
         phases: sim.phases,

@@ -532,7 +532,11 @@ impl Scenario {
                     format!("use any of {}", PICTURE_FIELDS.join(", ")),
                 ));
             }
-            if f.starts_with("magnetic") && self.magnetic.is_none() {
+            let field_free = self
+                .magnetic
+                .as_ref()
+                .is_none_or(|m| serde_json::to_value(m).is_ok_and(|v| v["type"] == "none"));
+            if f.starts_with("magnetic") && field_free {
                 return Err(ScenarioError::invalid(
                     "output.pictures",
                     format!("names `{f}`, but the scene has no magnetic field"),

@@ -94,7 +94,8 @@ pub struct Simulation {
     /// How a cell's pressure work is shared among its particles.
     pub energy_share: EnergyShare,
     /// Whether any side is an outflow (open) boundary.
-    open_boundaries: bool,
+    /// Whether any side is an outflow side.
+    pub open_boundaries: bool,
     /// Whether `state` describes the particles as they are now.
     grid_current: bool,
     /// Whether the kinetic energy the grid gains but the particles do not is
@@ -170,7 +171,7 @@ impl Simulation {
         if magnetic.is_none() && problem.magnetic().is_some() {
             return Err(ScenarioError::invalid(
                 "magnetic",
-                "is missing, but the problem has a magnetic field",
+                "is missing or \"none\", but the problem has a magnetic field",
                 "add a magnetic strategy, e.g. \"magnetic\": {\"type\": \"vector_potential_moving_grid\"}",
             ));
         }
@@ -224,6 +225,11 @@ impl Simulation {
     /// How often the grid solver's limiters acted.
     pub fn limiter_uses(&self) -> u64 {
         self.solver.limiter_uses()
+    }
+
+    /// The grid solver's safeguard counts.
+    pub fn solver_counters(&self) -> std::collections::BTreeMap<String, f64> {
+        self.solver.counters()
     }
 
     fn observation(&self) -> Observation<'_> {

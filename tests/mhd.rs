@@ -42,7 +42,8 @@ fn field_loop_keeps_div_b_at_round_off_and_the_energy() {
             "{:?}",
             s.errors
         );
-        // A weak loop in a uniform flow: energy is conserved to round-off.
+        // Energy is conserved to truncation error in MHD; the loop is so weak
+        // (magnetic energy 2e-8 of the total) that this is round-off here.
         assert!(
             s.conservation.energy_rel < 1e-12,
             "{strategy}: {:?}",
@@ -158,8 +159,8 @@ fn brio_wu_converges_to_the_reference() {
 
 /// Linear fast and slow waves: the RMS L1 error after one period falls with
 /// resolution at an order of at least 1.2 (measured 1.4–1.7 for the fast
-/// wave; the kernel projection is second order, the particle sampling of a
-/// 1e-6 perturbation adds a lower-order part).
+/// wave: the kernel projection is second order, the explicit cycle first
+/// order in time with Δt ∝ Δx, docs/mhd.md).
 #[test]
 fn linear_waves_converge() {
     for name in ["linear_wave.json", "linear_wave_slow.json"] {
@@ -192,11 +193,14 @@ fn magnetic_tension_slows_and_stops_kelvin_helmholtz() {
         o.extend_from_slice(extra);
         run_scenario("mhd_kelvin_helmholtz.json", &o)
     };
-    let hydro = error(&run("0.0", &["magnetic.type=none"]), "growth_rate");
+    let hydro = error(
+        &run("0.0", &["magnetic.type=none", "output.pictures=[\"density\"]"]),
+        "growth_rate",
+    );
     let weak = run("0.3", &[]);
     let ratio = error(&weak, "growth_rate") / hydro;
     let theory = error(&weak, "growth_rate_theory_incompressible")
-        / (4.0 * std::f64::consts::PI * 2f64.sqrt() / 3.0);
+        / error(&weak, "growth_rate_theory_incompressible_no_field");
     assert!(
         (ratio / theory - 1.0).abs() < 0.1,
         "ratio {ratio} vs theory {theory}"

@@ -22,6 +22,18 @@
 //! (Weighting force and work by the projected volume `V_c` instead of ΔV,
 //! which we tried, is the `energy` choice in disguise: `p V_c = (γ − 1) E_c`
 //! exactly.)
+//!
+//! The viscosity is compression-only over the whole step: a cell given
+//! `q > 0` by `D(uⁿ) < 0` whose time-centred divergence comes out expanding
+//! (the flow turned within the step) drops `q` and the nodes are updated
+//! again, once; every such cell-step is counted
+//! (`health.solver.viscosity_dropped_cell_steps`). Otherwise `q`'s work there
+//! is negative and can exceed the internal energy of the cell's particles.
+//!
+//! In a magnetic scene the Lorentz force is the divergence of the Maxwell
+//! stress `T = B B − |B|²/2 I` with the same node operator `G`: momentum is
+//! conserved exactly; its work is an exchange with the field, not with the
+//! cells, so it is not part of `boundary_work`.
 use crate::error::ScenarioError;
 use crate::grid::{Grid, Stagger};
 use crate::plugin::{BuildContext, GridSolver, GridSolverRuntime};
@@ -121,6 +133,7 @@ impl GridSolver for ExplicitLagrangian {
             pcell: ctx.grid.field(Stagger::Cell),
             div: ctx.grid.field(Stagger::Cell),
             maxwell: None,
+            viscosity_dropped: 0,
         }))
     }
 }
@@ -151,6 +164,9 @@ struct ExplicitRuntime {
     /// Maxwell stress `ΔV (B_x² − B_y²)/2` and `ΔV B_x B_y` per cell
     /// (allocated on the first magnetic step).
     maxwell: Option<(Vec<f64>, Vec<f64>)>,
+    /// Cell-steps whose viscosity was dropped because the flow turned
+    /// within the step.
+    viscosity_dropped: u64,
 }
 
 /// Four-node divergence at cell `(i, j)` (storage indices; nodes `(i..=i+1, j..=j+1)`).
@@ -186,6 +202,13 @@ impl ExplicitRuntime {
 impl GridSolverRuntime for ExplicitRuntime {
     fn limiter_uses(&self) -> u64 {
         self.limiter_uses
+    }
+
+    fn counters(&self) -> std::collections::BTreeMap<String, f64> {
+        std::collections::BTreeMap::from([(
+            "viscosity_dropped_cell_steps".to_string(),
+            self.viscosity_dropped as f64,
+        )])
     }
 
     fn boundary_work(&self, grid: &Grid, s: &GridState) -> f64 {
@@ -305,20 +328,19 @@ impl GridSolverRuntime for ExplicitRuntime {
                     let d = div[k];
                     let mut q = 0.0;
                     if d < 0.0 && rho > 0.0 {
-                        // The fast speed bound in a magnetic scene.
-                        let b2 = s
-                            .magnetic
-                            .as_ref()
-                            .map_or(0.0, |b| b.x[k] * b.x[k] + b.y[k] * b.y[k]);
-                        let cs = ((gamma * p.max(0.0) + b2) / rho).sqrt();
+                        // The sound speed, also in a magnetic scene: a
+                        // linear term with the fast speed makes q far
+                        // exceed p where β is low, and where the flow turns
+                        // within a step its (negative) work then takes more
+                        // internal energy than the particles hold
+                        // (Orszag–Tang at 256² failed so, docs/mhd.md).
+                        let cs = (gamma * p.max(0.0) / rho).sqrt();
                         q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
                     }
                     *pc = p;
                     *pt = (p + q) * area;
                 }
             });
-        let pcell = &self.pcell;
-        let ptot = &self.ptot;
         // Lorentz force as the divergence of the Maxwell stress
         // T = B B − |B|²/2 I, with the same node operator as the pressure
         // force: momentum is conserved exactly.
@@ -337,111 +359,149 @@ impl GridSolverRuntime for ExplicitRuntime {
             None
         };
 
-        // Node momentum: u^L = uⁿ + Δt F/m, F = −w G((p + q) V).
-        let cxn = grid.x.canonical(Stagger::Node);
-        let cyn = grid.y.canonical(Stagger::Node);
-        let (ax, ay) = (&grid.x, &grid.y);
-        let (mass, u, v) = (&s.node_mass, &s.node_u, &s.node_v);
-        let cell_mass = &s.cell_mass;
-        let floor = self.node_mass_floor;
-        let uses: u64 = s
-            .node_ul
-            .par_chunks_mut(nxn)
-            .zip(s.node_vl.par_chunks_mut(nxn))
-            .zip(
-                self.impulse_x
-                    .par_chunks_mut(nxn)
-                    .zip(self.impulse_y.par_chunks_mut(nxn)),
-            )
-            .zip(s.node_heat.par_chunks_mut(nxn))
-            .enumerate()
-            .map(|(j, (((ul, vl), (ix, iy)), heat))| {
-                let mut uses = 0u64;
-                if !cyn.contains(&j) {
-                    return 0;
-                }
-                for i in cxn.clone() {
-                    let k = j * nxn + i;
-                    let m = mass[k];
-                    heat[i] = 0.0;
-                    if m <= 0.0 {
-                        ul[i] = 0.0;
-                        vl[i] = 0.0;
-                        ix[i] = 0.0;
-                        iy[i] = 0.0;
-                        continue;
+        // Compression-only viscosity, kept so over the step: where the
+        // time-centred divergence of a cell with q > 0 comes out expanding
+        // (the flow turned within the step), q's work would be negative and
+        // can take more internal energy than the cell's particles hold
+        // (Orszag–Tang at 256²). Such cells drop q and the nodes are updated
+        // again (one corrector pass); force and work stay adjoint.
+        let mut last_uses = 0u64;
+        for pass in 0..2 {
+            let ptot = &self.ptot;
+            // Node momentum: u^L = uⁿ + Δt F/m, F = −w G((p + q) V).
+            let cxn = grid.x.canonical(Stagger::Node);
+            let cyn = grid.y.canonical(Stagger::Node);
+            let (ax, ay) = (&grid.x, &grid.y);
+            let (mass, u, v) = (&s.node_mass, &s.node_u, &s.node_v);
+            let cell_mass = &s.cell_mass;
+            let floor = self.node_mass_floor;
+            let uses: u64 = s
+                .node_ul
+                .par_chunks_mut(nxn)
+                .zip(s.node_vl.par_chunks_mut(nxn))
+                .zip(
+                    self.impulse_x
+                        .par_chunks_mut(nxn)
+                        .zip(self.impulse_y.par_chunks_mut(nxn)),
+                )
+                .zip(s.node_heat.par_chunks_mut(nxn))
+                .enumerate()
+                .map(|(j, (((ul, vl), (ix, iy)), heat))| {
+                    let mut uses = 0u64;
+                    if !cyn.contains(&j) {
+                        return 0;
                     }
-                    let m_node = m;
-                    // Cells around node (i, j): (i-1, j-1), (i, j-1), (i-1, j), (i, j).
-                    let c11 = j * nxc + i;
-                    let c01 = c11 - 1;
-                    let c10 = c11 - nxc;
-                    let c00 = c10 - 1;
-                    let gx = hx * (ptot[c11] + ptot[c10] - ptot[c01] - ptot[c00]);
-                    let gy = hy * (ptot[c11] + ptot[c01] - ptot[c10] - ptot[c00]);
-                    let (mut lx, mut ly) = (0.0, 0.0);
-                    if let Some((xx, xy)) = maxwell {
-                        let dx = |f: &[f64]| hx * (f[c11] + f[c10] - f[c01] - f[c00]);
-                        let dy = |f: &[f64]| hy * (f[c11] + f[c01] - f[c10] - f[c00]);
-                        lx = dx(xx) + dy(xy);
-                        ly = dx(xy) - dy(xx);
-                    }
-                    let w = ax.node_weight(i) * ay.node_weight(j);
-                    let mut m = m;
-                    if floor > 0.0 {
-                        let mean = 0.25
-                            * w
-                            * (cell_mass[c00] + cell_mass[c01] + cell_mass[c10] + cell_mass[c11]);
-                        if m < floor * mean {
-                            m = floor * mean;
-                            uses += 1;
+                    for i in cxn.clone() {
+                        let k = j * nxn + i;
+                        let m = mass[k];
+                        heat[i] = 0.0;
+                        if m <= 0.0 {
+                            ul[i] = 0.0;
+                            vl[i] = 0.0;
+                            ix[i] = 0.0;
+                            iy[i] = 0.0;
+                            continue;
+                        }
+                        let m_node = m;
+                        // Cells around node (i, j): (i-1, j-1), (i, j-1), (i-1, j), (i, j).
+                        let c11 = j * nxc + i;
+                        let c01 = c11 - 1;
+                        let c10 = c11 - nxc;
+                        let c00 = c10 - 1;
+                        let gx = hx * (ptot[c11] + ptot[c10] - ptot[c01] - ptot[c00]);
+                        let gy = hy * (ptot[c11] + ptot[c01] - ptot[c10] - ptot[c00]);
+                        let (mut lx, mut ly) = (0.0, 0.0);
+                        if let Some((xx, xy)) = maxwell {
+                            let dx = |f: &[f64]| hx * (f[c11] + f[c10] - f[c01] - f[c00]);
+                            let dy = |f: &[f64]| hy * (f[c11] + f[c01] - f[c10] - f[c00]);
+                            lx = dx(xx) + dy(xy);
+                            ly = dx(xy) - dy(xx);
+                        }
+                        let w = ax.node_weight(i) * ay.node_weight(j);
+                        let mut m = m;
+                        if floor > 0.0 {
+                            let mean = 0.25
+                                * w
+                                * (cell_mass[c00]
+                                    + cell_mass[c01]
+                                    + cell_mass[c10]
+                                    + cell_mass[c11]);
+                            if m < floor * mean {
+                                m = floor * mean;
+                                uses += 1;
+                            }
+                        }
+                        let mut a_x = w * (lx - gx) / m;
+                        let mut a_y = w * (ly - gy) / m;
+                        // The impulse of the pressure force itself (not of a
+                        // limited acceleration; the Lorentz force's work is an
+                        // exchange with the field, not with the cells).
+                        ix[i] = -dt * w * gx;
+                        iy[i] = -dt * w * gy;
+                        if ax.is_wall_node(i) {
+                            a_x = 0.0;
+                            ix[i] = 0.0;
+                        }
+                        if ay.is_wall_node(j) {
+                            a_y = 0.0;
+                            iy[i] = 0.0;
+                        }
+                        let (dux, duy) = (dt * a_x, dt * a_y);
+                        ul[i] = u[k] + dux;
+                        vl[i] = v[k] + duy;
+                        if m > m_node {
+                            // The force did work ū·F Δt = m ū·Δu, the node gained
+                            // only m_node ū·Δu: owe the rest to its particles as heat.
+                            let ubar = (u[k] + 0.5 * dux, v[k] + 0.5 * duy);
+                            heat[i] = (m - m_node) * (ubar.0 * dux + ubar.1 * duy) / m_node;
                         }
                     }
-                    let mut a_x = w * (lx - gx) / m;
-                    let mut a_y = w * (ly - gy) / m;
-                    // The impulse of the pressure force itself (not of a
-                    // limited acceleration; the Lorentz force's work is an
-                    // exchange with the field, not with the cells).
-                    ix[i] = -dt * w * gx;
-                    iy[i] = -dt * w * gy;
-                    if ax.is_wall_node(i) {
-                        a_x = 0.0;
-                        ix[i] = 0.0;
-                    }
-                    if ay.is_wall_node(j) {
-                        a_y = 0.0;
-                        iy[i] = 0.0;
-                    }
-                    let (dux, duy) = (dt * a_x, dt * a_y);
-                    ul[i] = u[k] + dux;
-                    vl[i] = v[k] + duy;
-                    if m > m_node {
-                        // The force did work ū·F Δt = m ū·Δu, the node gained
-                        // only m_node ū·Δu: owe the rest to its particles as heat.
-                        let ubar = (u[k] + 0.5 * dux, v[k] + 0.5 * duy);
-                        heat[i] = (m - m_node) * (ubar.0 * dux + ubar.1 * duy) / m_node;
+                    uses
+                })
+                .sum();
+            last_uses = uses;
+            s.node_heat_active = uses > 0;
+            if s.node_heat_active {
+                grid.fill(Stagger::Node, &mut s.node_heat, None);
+            }
+            grid.fill(Stagger::Node, &mut s.node_ul, Some(0));
+            grid.fill(Stagger::Node, &mut s.node_vl, Some(1));
+            for (((du, dv), (ul, vl)), (u, v)) in s
+                .node_du
+                .iter_mut()
+                .zip(s.node_dv.iter_mut())
+                .zip(s.node_ul.iter().zip(&s.node_vl))
+                .zip(s.node_u.iter().zip(&s.node_v))
+            {
+                *du = ul - u;
+                *dv = vl - v;
+            }
+            if pass == 1 {
+                break;
+            }
+            let (ul, vl) = (&s.node_ul, &s.node_vl);
+            let cxc = grid.x.canonical(Stagger::Cell);
+            let cyc = grid.y.canonical(Stagger::Cell);
+            let mut turned = 0u64;
+            for j in cyc {
+                for i in cxc.clone() {
+                    let k = j * nxc + i;
+                    let q_part = self.ptot[k] - area * self.pcell[k];
+                    if q_part > 0.0 && self.div[k] + divergence(ul, vl, nxn, i, j, hx, hy) > 0.0 {
+                        self.ptot[k] = area * self.pcell[k];
+                        turned += 1;
                     }
                 }
-                uses
-            })
-            .sum();
-        self.limiter_uses += uses;
-        s.node_heat_active = uses > 0;
-        if s.node_heat_active {
-            grid.fill(Stagger::Node, &mut s.node_heat, None);
+            }
+            if turned == 0 {
+                break;
+            }
+            grid.fill(Stagger::Cell, &mut self.ptot, None);
+            self.viscosity_dropped += turned;
         }
-        grid.fill(Stagger::Node, &mut s.node_ul, Some(0));
-        grid.fill(Stagger::Node, &mut s.node_vl, Some(1));
-        for (((du, dv), (ul, vl)), (u, v)) in s
-            .node_du
-            .iter_mut()
-            .zip(s.node_dv.iter_mut())
-            .zip(s.node_ul.iter().zip(&s.node_vl))
-            .zip(s.node_u.iter().zip(&s.node_v))
-        {
-            *du = ul - u;
-            *dv = vl - v;
-        }
+        self.limiter_uses += last_uses;
+        let pcell = &self.pcell;
+        let ptot = &self.ptot;
 
         // Cell work with the time-centred velocity: ΔE = −Δt ΔV (p + q) D(ū),
         // split into its pressure and viscous parts.

@@ -10,9 +10,11 @@
 //! | `projection_poisson` | `B/ρ` on particles, cleaned by a Poisson solve | solver tolerance |
 //! | `uncleaned` | `B/ρ` on particles | grows (the baseline) |
 //!
-//! A uniform mean field `B̄` is handled explicitly: the potentials carry only
-//! the periodic part of `A_z = Ā_z + B̄_x y − B̄_y x`, and `B̄` is added to the
-//! curl (in a periodic box the mean field is exactly conserved).
+//! A uniform mean field `B̄` is handled explicitly: `A_z = Ā_z + B̄_x y − B̄_y x`
+//! with `Ā_z` periodic; the particles carry only `Ā_z`, the moving grid's
+//! markers the whole `A_z` with `Ā_z` formed from their unwrapped positions,
+//! and only `Ā_z` is put on the fixed nodes, `B̄` being added to its curl (in
+//! a periodic box the mean field is then exactly conserved).
 
 pub mod moments;
 pub mod moving_grid;
@@ -51,7 +53,7 @@ pub(crate) fn initial_field<'a>(
         ScenarioError::invalid(
             "magnetic",
             format!("is \"{strategy}\", but the problem has no magnetic field"),
-            "remove the magnetic object (a hydrodynamic scene needs none) or choose a magnetic problem",
+            "remove the magnetic object (a hydrodynamic scene needs none), choose a magnetic problem, or give the problem a field (e.g. kelvin_helmholtz's b_x)",
         )
     })
 }

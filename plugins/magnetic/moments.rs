@@ -180,7 +180,7 @@ impl MomentRuntime {
                 quantity: "Poisson residual".into(),
                 value: rep.residual,
                 hint: format!(
-                    "the Poisson solve stopped after {} iterations: raise magnetic.poisson.max_iterations or loosen magnetic.poisson.tolerance",
+                    "the Poisson solve stopped after {} iterations: with cg, raise magnetic.poisson.max_iterations or loosen magnetic.poisson.tolerance; with fft (a direct solve) the right side is not a divergence, which is a bug to report",
                     rep.iterations
                 ),
             });
@@ -190,6 +190,7 @@ impl MomentRuntime {
             b.x[k] -= self.gx[k];
             b.y[k] -= self.gy[k];
         }
+        crate::mhd::fill_field(grid, b);
         Ok(())
     }
 }
@@ -217,8 +218,9 @@ impl MagneticRuntime for MomentRuntime {
             &mut [&mut b.x, &mut b.y],
             &mut self.ws,
         );
-        grid.fold(Stagger::Cell, &mut b.x, Some(0));
-        grid.fold(Stagger::Cell, &mut b.y, Some(1));
+        // Even images at walls, as the field's ghost cells (crate::mhd::fill_field).
+        grid.fold(Stagger::Cell, &mut b.x, None);
+        grid.fold(Stagger::Cell, &mut b.y, None);
         let area = grid.cell_area();
         for k in 0..b.x.len() {
             let v = state.cell_volume.as_ref().map_or(area, |v| v[k]);
@@ -226,8 +228,7 @@ impl MagneticRuntime for MomentRuntime {
             b.x[k] /= v;
             b.y[k] /= v;
         }
-        grid.fill(Stagger::Cell, &mut b.x, Some(0));
-        grid.fill(Stagger::Cell, &mut b.y, Some(1));
+        crate::mhd::fill_field(grid, &mut b);
         let r = self.clean(grid, ctx.time, &mut b);
         state.magnetic = Some(b);
         r

@@ -6,6 +6,7 @@
 //! `Ā_z = −B_y (x − x₀)` on each side (continuous, a kink at `x₀`).
 
 use crate::error::ScenarioError;
+use crate::grid::Boundary;
 use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
@@ -58,10 +59,10 @@ impl Problem for BrioWu {
             ("problem.right[1] (pressure)", self.right[1]),
         ])?;
         let g = ctx.grid;
-        if g.x.periodic() || !g.y.periodic() {
+        if g.x.lower != Boundary::Outflow || g.x.upper != Boundary::Outflow || !g.y.periodic() {
             return Err(ScenarioError::invalid(
                 "boundaries",
-                "must be outflow (or wall) at the ends of the tube and periodic along y",
+                "must be outflow at the ends of the tube (B_x crosses them) and periodic along y",
                 "set left/right to \"outflow\" and bottom/top to \"periodic\"",
             ));
         }

@@ -229,10 +229,14 @@ impl KhRuntime {
     /// Chandrasekhar's incompressible growth rate with the field along the
     /// flow: `σ² = k² [ρ₁ρ₂ΔU²/(ρ₁+ρ₂)² − 2B²/(ρ₁+ρ₂)]`, 0 where stable.
     fn incompressible_rate(&self) -> f64 {
+        self.incompressible_rate_with(self.cfg.b_x)
+    }
+
+    fn incompressible_rate_with(&self, b: f64) -> f64 {
         let c = &self.cfg;
         let (r1, r2) = (c.rho_outer, c.rho_inner);
         let du = c.u_inner - c.u_outer;
-        let s2 = r1 * r2 * du * du / (r1 + r2).powi(2) - 2.0 * c.b_x * c.b_x / (r1 + r2);
+        let s2 = r1 * r2 * du * du / (r1 + r2).powi(2) - 2.0 * b * b / (r1 + r2);
         self.k * s2.max(0.0).sqrt()
     }
 }
@@ -345,6 +349,10 @@ impl ProblemRuntime for KhRuntime {
                 ("growth_rate".to_string(), rate),
                 ("growth_rate_theory_incompressible".to_string(), inc),
                 ("growth_rate_hydro_theory".to_string(), self.theory),
+                (
+                    "growth_rate_theory_incompressible_no_field".to_string(),
+                    self.incompressible_rate_with(0.0),
+                ),
                 ("amplitude_growth".to_string(), a1 / a0),
             ]);
         }

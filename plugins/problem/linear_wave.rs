@@ -93,7 +93,14 @@ impl Problem for LinearWave {
             ("problem.rho", self.rho),
             ("problem.pressure", p),
         ])?;
-        if !(self.b_perp.is_finite() && self.b_perp != 0.0 && self.b_parallel.is_finite()) {
+        if !self.b_parallel.is_finite() || (self.wave == Wave::Slow && self.b_parallel == 0.0) {
+            return Err(ScenarioError::invalid(
+                "problem.b_parallel",
+                format!("is {}: the slow wave needs a finite field along k (it does not propagate without one)", self.b_parallel),
+                "use e.g. b_parallel 1",
+            ));
+        }
+        if !(self.b_perp.is_finite() && self.b_perp != 0.0) {
             return Err(ScenarioError::invalid(
                 "problem.b_perp",
                 format!(

@@ -60,11 +60,18 @@ impl Problem for MhdBlast {
             ("problem.radius", self.radius),
             ("problem.rho", self.rho),
         ])?;
-        if !(self.b0.is_finite() && self.b0 >= 0.0 && self.angle_deg.is_finite()) {
+        if !(self.b0.is_finite() && self.b0 >= 0.0) {
             return Err(ScenarioError::invalid(
                 "problem.b0",
-                format!("is {} (angle {}°)", self.b0, self.angle_deg),
-                "use a finite field strength ≥ 0 and a finite angle",
+                format!("is {}", self.b0),
+                "use a finite field strength ≥ 0",
+            ));
+        }
+        if !self.angle_deg.is_finite() {
+            return Err(ScenarioError::invalid(
+                "problem.angle_deg",
+                format!("is {}", self.angle_deg),
+                "use a finite angle in degrees, e.g. 45",
             ));
         }
         let g = ctx.grid;

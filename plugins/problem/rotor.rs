@@ -56,12 +56,14 @@ impl Problem for Rotor {
             ("problem.pressure", self.pressure),
             ("problem.radii[0]", self.radii[0]),
         ])?;
-        if !(self.b_x.is_finite() && self.omega.is_finite()) {
-            return Err(ScenarioError::invalid(
-                "problem",
-                "b_x and omega must be finite",
-                "use e.g. b_x 1.4105, omega 20",
-            ));
+        for (f, v) in [("problem.b_x", self.b_x), ("problem.omega", self.omega)] {
+            if !v.is_finite() {
+                return Err(ScenarioError::invalid(
+                    f,
+                    format!("is {v}: must be finite"),
+                    "use e.g. b_x 1.4105, omega 20",
+                ));
+            }
         }
         if self.radii[1].is_nan() || self.radii[1] <= self.radii[0] {
             return Err(ScenarioError::invalid(
