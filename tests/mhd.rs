@@ -23,20 +23,38 @@ fn with_strategy(name: &str, strategy: &str, extra: &[&str]) -> Summary {
     run_scenario(name, &o)
 }
 
+/// Runs a shipped scenario with overrides, keeping the output directory.
+fn run_kept(name: &str, overrides: &[&str]) -> (Summary, tempfile::TempDir) {
+    let loaded = common::load(name, overrides);
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = flipmhd::run::RunOptions::for_scenario(&loaded.scenario);
+    opts.out_dir = dir.path().to_path_buf();
+    opts.progress = false;
+    opts.snapshots = false;
+    (flipmhd::run::run(&loaded, &opts).unwrap(), dir)
+}
+
 /// The field loop at 128×64 to t = 2: both vector-potential strategies keep
 /// `∇·B` at round-off (the curl of any nodal potential is solenoidal in the
-/// measured sense, so 1e-12 is a loose round-off bound); the moving grid
-/// keeps at least 95% of the magnetic energy (Athena++ keeps 79% here). A
-/// uniform flow moves the markers rigidly, so the interpolation error is
-/// one bilinear interpolation, not an accumulation.
+/// measured sense, so 1e-12 is a loose round-off bound) and at least 95% of
+/// the magnetic energy (Athena++ keeps 79% here), at every step. At t = 2
+/// the displacement is a whole number of cells, so the markers and particles
+/// are back on their starting lattice; the history's minimum over the run,
+/// when they are between lattice points, is the discriminating check. A
+/// uniform flow moves them rigidly: the error is one interpolation, never an
+/// accumulation.
 #[test]
 fn field_loop_keeps_div_b_at_round_off_and_the_energy() {
     for strategy in VECTOR_POTENTIALS {
-        let s = with_strategy("field_loop.json", strategy, &[]);
+        let set = format!("magnetic={{\"type\": \"{strategy}\"}}");
+        let (s, dir) = run_kept("field_loop.json", &[&set]);
         let m = magnetic(&s);
         assert!(m.div_b_max_rel <= 1e-12, "{strategy}: {}", m.div_b_max_rel);
         let ratio = error(&s, "magnetic_energy_ratio");
         assert!((0.95..=1.05).contains(&ratio), "{strategy}: {ratio}");
+        let energy = history_column(dir.path(), "magnetic_energy");
+        let worst = energy.iter().fold(f64::INFINITY, |a, &e| a.min(e)) / m.magnetic_energy_initial;
+        assert!(worst >= 0.95, "{strategy}: minimum over the run {worst}");
         assert!(
             error(&s, "az_l1").is_finite() && error(&s, "b_l1") < 0.2,
             "{:?}",
@@ -90,7 +108,7 @@ fn history_column(dir: &std::path::Path, name: &str) -> Vec<f64> {
 /// (the projection of a smooth field) and grows more than 100-fold.
 #[test]
 fn uncleaned_div_b_history_grows() {
-    let loaded = common::load(
+    let (_, dir) = run_kept(
         "orszag_tang.json",
         &[
             "grid.nx=32",
@@ -99,12 +117,6 @@ fn uncleaned_div_b_history_grows() {
             "magnetic.type=uncleaned",
         ],
     );
-    let dir = tempfile::tempdir().unwrap();
-    let mut opts = flipmhd::run::RunOptions::for_scenario(&loaded.scenario);
-    opts.out_dir = dir.path().to_path_buf();
-    opts.progress = false;
-    opts.snapshots = false;
-    flipmhd::run::run(&loaded, &opts).unwrap();
     let d = history_column(dir.path(), "div_b_max_rel");
     let (first, last) = (d[0], *d.last().unwrap());
     assert!(last > 100.0 * first, "{first} -> {last}");
@@ -194,7 +206,10 @@ fn magnetic_tension_slows_and_stops_kelvin_helmholtz() {
         run_scenario("mhd_kelvin_helmholtz.json", &o)
     };
     let hydro = error(
-        &run("0.0", &["magnetic.type=none", "output.pictures=[\"density\"]"]),
+        &run(
+            "0.0",
+            &["magnetic.type=none", "output.pictures=[\"density\"]"],
+        ),
         "growth_rate",
     );
     let weak = run("0.3", &[]);
