@@ -170,7 +170,7 @@ fn brio_wu_converges_to_the_reference() {
 }
 
 /// Linear fast and slow waves: the RMS L1 error after one period falls with
-/// resolution at an order of at least 1.2 (measured 1.4–1.7 for the fast
+/// resolution at an order of at least 1.2 (measured 1.4–1.9 for the fast
 /// wave: the kernel projection is second order, the explicit cycle first
 /// order in time with Δt ∝ Δx, docs/mhd.md).
 #[test]
