@@ -244,3 +244,23 @@ fn orszag_tang_converges_to_the_reference() {
     assert!(e[1] < 0.75 * e[0], "{e:?}");
     assert!(e[1] < 0.04, "{e:?}");
 }
+
+/// The headline: Orszag–Tang at 256² to t = 0.5 completes with
+/// positive density and pressure for both vector-potential strategies
+/// (about 80 s each on 2 cores; the projection from particle moments fails
+/// here, docs/mhd.md), and the error against the 512² reference is below
+/// the 64² one (measured 4.4e-3 and 4.3e-3 against 2.4e-2).
+#[test]
+fn orszag_tang_256_completes_with_both_vector_potentials() {
+    for strategy in VECTOR_POTENTIALS {
+        let s = with_strategy("orszag_tang.json", strategy, &[]);
+        assert_eq!(s.status, "completed", "{strategy}");
+        assert!(
+            s.health.min_density > 0.0 && s.health.min_pressure > 0.0,
+            "{strategy}: {:?}",
+            s.health
+        );
+        assert!(error(&s, "density_l1") < 1e-2, "{strategy}: {:?}", s.errors);
+        assert!(magnetic(&s).div_b_max_rel < 1e-12, "{strategy}");
+    }
+}
