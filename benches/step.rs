@@ -35,6 +35,9 @@ fn mhd_scene(n: usize, strategy: &str) -> Simulation {
 
 fn print_phases(label: &str, sim: &Simulation) {
     let p = sim.phases;
+    if sim.step == 0 {
+        return; // filtered out: nothing was stepped
+    }
     let total = p.p2g + p.magnetic + p.grid_solve + p.g2p + p.volume + p.push;
     eprintln!(
         "phases ({label}): p2g {:.1}%, magnetic {:.1}%, grid solve {:.1}%, g2p {:.1}%, volume {:.1}%, push {:.1}%",
