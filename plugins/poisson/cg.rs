@@ -8,16 +8,31 @@ use crate::plugin::{PoissonReport, PoissonRuntime, PoissonSolver};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 
-/// `{"type": "cg", "tolerance": 1e-10, "max_iterations": 20000}`.
+/// `{"type": "cg", "tolerance": 1e-10, "max_iterations": 20000, "preconditioner": "ssor"}`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConjugateGradient {
+    /// `ssor` (default: symmetric Gauss–Seidel sweeps on the explicit
+    /// nine-point stencil of `L`) or `none`.
+    #[serde(default)]
+    pub preconditioner: Preconditioner,
     /// Relative residual `‖f − Lφ‖₂ / ‖f‖₂` to reach.
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
     /// Iterations before the solve is declared failed.
     #[serde(default = "default_max_iterations")]
     pub max_iterations: usize,
+}
+
+/// The preconditioner of the conjugate gradients.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preconditioner {
+    /// Symmetric Gauss–Seidel (SSOR with ω = 1).
+    #[default]
+    Ssor,
+    /// Plain conjugate gradients.
+    None,
 }
 
 fn default_tolerance() -> f64 {
@@ -51,10 +66,15 @@ impl PoissonSolver for ConjugateGradient {
             ));
         }
         let n = || grid.field(Stagger::Node);
+        let unknowns = unknowns(grid);
+        let stencil =
+            (self.preconditioner == Preconditioner::Ssor).then(|| Stencil::new(grid, &unknowns));
         Ok(Box::new(CgRuntime {
             tolerance: self.tolerance,
             max_iterations: self.max_iterations,
-            unknowns: unknowns(grid),
+            stencil,
+            z: n(),
+            unknowns,
             lap: Laplacian::new(grid),
             r: n(),
             p: n(),
@@ -67,14 +87,107 @@ register_plugin!(
     Poisson,
     "cg",
     "conjugate gradients on the node Laplacian, any boundaries (φ = 0 on wall and outflow sides), warm-started",
-    r#"{"type": "cg", "tolerance": 1e-10, "max_iterations": 20000}"#
+    r#"{"type": "cg", "tolerance": 1e-10, "max_iterations": 20000, "preconditioner": "ssor"}"#
 );
+
+/// The explicit stencil of `A = −L` on the unknowns: `L = δx²μy²/Δx² +
+/// δy²μx²/Δy²` (second differences along one axis times the (1, 2, 1)/4
+/// average along the other), nine points, neighbours outside the unknowns
+/// (the Dirichlet nodes) dropped.
+#[derive(Debug)]
+struct Stencil {
+    diag: f64,
+    /// Per unknown: (storage index of a neighbour unknown, coefficient), its
+    /// neighbours in the order of the unknowns split at itself.
+    lower: Vec<Vec<(usize, f64)>>,
+    upper: Vec<Vec<(usize, f64)>>,
+}
+
+impl Stencil {
+    fn new(grid: &Grid, unknowns: &[usize]) -> Self {
+        let (ix2, iy2) = (1.0 / (grid.x.d * grid.x.d), 1.0 / (grid.y.d * grid.y.d));
+        // Coefficients of L, then negated for A.
+        let side_x = 0.5 * ix2 - 0.5 * iy2; // (i ± 1, j)
+        let side_y = 0.5 * iy2 - 0.5 * ix2; // (i, j ± 1)
+        let corner = 0.25 * (ix2 + iy2);
+        let nxn = grid.x.len(Stagger::Node);
+        let mut order = vec![usize::MAX; grid.len(Stagger::Node)];
+        for (r, &k) in unknowns.iter().enumerate() {
+            order[k] = r;
+        }
+        let step = |ax: &crate::grid::Axis, s: usize, d: isize| -> Option<usize> {
+            let g = crate::grid::GHOST as isize;
+            let i = s as isize - g + d;
+            if ax.periodic() {
+                Some((i.rem_euclid(ax.n as isize) + g) as usize)
+            } else if i < 0 || i > ax.n as isize {
+                None
+            } else {
+                Some((i + g) as usize)
+            }
+        };
+        let (mut lower, mut upper) = (Vec::new(), Vec::new());
+        for (r, &k) in unknowns.iter().enumerate() {
+            let (i, j) = (k % nxn, k / nxn);
+            let (mut lo, mut up) = (Vec::new(), Vec::new());
+            for (dx, dy, c) in [
+                (-1, 0, side_x),
+                (1, 0, side_x),
+                (0, -1, side_y),
+                (0, 1, side_y),
+                (-1, -1, corner),
+                (1, -1, corner),
+                (-1, 1, corner),
+                (1, 1, corner),
+            ] {
+                if c == 0.0 {
+                    continue;
+                }
+                let (Some(a), Some(b)) = (step(&grid.x, i, dx), step(&grid.y, j, dy)) else {
+                    continue;
+                };
+                let q = b * nxn + a;
+                let rq = order[q];
+                if rq == usize::MAX || rq == r {
+                    continue; // a Dirichlet node (φ = 0), or itself on a tiny periodic grid
+                }
+                if rq < r {
+                    lo.push((q, -c));
+                } else {
+                    up.push((q, -c));
+                }
+            }
+            lower.push(lo);
+            upper.push(up);
+        }
+        Stencil {
+            diag: ix2 + iy2,
+            lower,
+            upper,
+        }
+    }
+
+    /// `z = M⁻¹ r`, `M = (D + L_A) D⁻¹ (D + U_A)`: a forward and a backward
+    /// Gauss–Seidel sweep.
+    fn apply(&self, unknowns: &[usize], r: &[f64], z: &mut [f64]) {
+        for (row, &k) in unknowns.iter().enumerate() {
+            let s: f64 = self.lower[row].iter().map(|&(q, c)| c * z[q]).sum();
+            z[k] = (r[k] - s) / self.diag;
+        }
+        for (row, &k) in unknowns.iter().enumerate().rev() {
+            let s: f64 = self.upper[row].iter().map(|&(q, c)| c * z[q]).sum();
+            z[k] -= s / self.diag;
+        }
+    }
+}
 
 #[derive(Debug)]
 struct CgRuntime {
     tolerance: f64,
     max_iterations: usize,
     unknowns: Vec<usize>,
+    stencil: Option<Stencil>,
+    z: Vec<f64>,
     lap: Laplacian,
     r: Vec<f64>,
     p: Vec<f64>,
@@ -84,6 +197,18 @@ struct CgRuntime {
 impl CgRuntime {
     fn dot(&self, a: &[f64], b: &[f64]) -> f64 {
         self.unknowns.iter().map(|&k| a[k] * b[k]).sum()
+    }
+
+    /// `z = M⁻¹ r` (`z = r` without a preconditioner).
+    fn precondition(&mut self) {
+        match &self.stencil {
+            Some(st) => st.apply(&self.unknowns, &self.r, &mut self.z),
+            None => {
+                for &k in &self.unknowns {
+                    self.z[k] = self.r[k];
+                }
+            }
+        }
     }
 }
 
@@ -114,11 +239,13 @@ impl PoissonRuntime for CgRuntime {
         for &k in &self.unknowns {
             self.r[k] -= rhs[k];
         }
+        self.precondition();
         self.p.iter_mut().for_each(|x| *x = 0.0);
         for &k in &self.unknowns {
-            self.p[k] = self.r[k];
+            self.p[k] = self.z[k];
         }
         let mut rr = self.dot(&self.r, &self.r);
+        let mut rz = self.dot(&self.r, &self.z);
         let target = (self.tolerance * norm_f).max(floor).powi(2);
         let mut it = 0;
         while rr > target && it < self.max_iterations {
@@ -129,17 +256,19 @@ impl PoissonRuntime for CgRuntime {
             if pap <= 0.0 {
                 break; // the rest of r lies in the null space
             }
-            let alpha = rr / pap;
+            let alpha = rz / pap;
             for &k in &self.unknowns {
                 phi[k] += alpha * self.p[k];
                 self.r[k] += alpha * self.ap[k]; // r −= α A p
             }
-            let rr_new = self.dot(&self.r, &self.r);
-            let beta = rr_new / rr;
+            rr = self.dot(&self.r, &self.r);
+            self.precondition();
+            let rz_new = self.dot(&self.r, &self.z);
+            let beta = rz_new / rz;
             for &k in &self.unknowns {
-                self.p[k] = self.r[k] + beta * self.p[k];
+                self.p[k] = self.z[k] + beta * self.p[k];
             }
-            rr = rr_new;
+            rz = rz_new;
             it += 1;
         }
         grid.fill(Stagger::Node, phi, None);
@@ -166,12 +295,57 @@ mod tests {
     use crate::plugins::poisson::tests::{manufactured_error, recovers_discrete_solution, square};
 
     fn solver(grid: &Grid, tol: f64) -> Box<dyn PoissonRuntime> {
+        solver_with(grid, tol, Preconditioner::Ssor)
+    }
+
+    fn solver_with(
+        grid: &Grid,
+        tol: f64,
+        preconditioner: Preconditioner,
+    ) -> Box<dyn PoissonRuntime> {
         ConjugateGradient {
+            preconditioner,
             tolerance: tol,
             max_iterations: 20_000,
         }
         .build(grid)
         .unwrap()
+    }
+
+    /// The stencil is the operator: SSOR-preconditioned and plain CG reach
+    /// the same tolerance, the preconditioned one in at most 3/4 of the
+    /// iterations.
+    #[test]
+    fn ssor_preconditioning_cuts_the_iterations() {
+        for b in [Boundary::Periodic, Boundary::Wall] {
+            let g = square(48, b);
+            let mut f = g.field(Stagger::Node);
+            for &k in &crate::plugins::poisson::unknowns(&g) {
+                f[k] = ((k * 7919 % 211) as f64 * 0.1).sin();
+            }
+            if b == Boundary::Periodic {
+                // Project out the null space (constant, checkerboard) so f is in the range.
+                let mut lap = crate::plugins::poisson::Laplacian::new(&g);
+                let mut phi0 = f.clone();
+                g.fill(Stagger::Node, &mut phi0, None);
+                lap.apply(&g, &phi0, &mut f);
+            }
+            let mut iters = Vec::new();
+            for pc in [Preconditioner::Ssor, Preconditioner::None] {
+                let mut phi = g.field(Stagger::Node);
+                let rep = solver_with(&g, 1e-10, pc).solve(&g, &f, &mut phi, 0.0);
+                assert!(rep.converged, "{b:?} {pc:?}: {rep:?}");
+                iters.push(rep.iterations);
+            }
+            // Measured 42 against 74 (periodic, 48²): symmetric Gauss–Seidel
+            // (ω = 1) improves the condition number by a constant factor.
+            assert!(
+                4 * iters[0] < 3 * iters[1],
+                "{b:?}: ssor {} vs plain {}",
+                iters[0],
+                iters[1]
+            );
+        }
     }
 
     #[test]
