@@ -28,17 +28,11 @@ use crate::state::CellVector;
 /// images (both components): a uniform field across a wall or an outflow
 /// side then exerts no force at the boundary nodes.
 pub fn curl(grid: &Grid, a: &[f64], mean: [f64; 2], b: &mut CellVector) {
-    let nxc = grid.x.len(Stagger::Cell);
-    let nxn = grid.x.len(Stagger::Node);
-    let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
-    for j in grid.y.canonical(Stagger::Cell) {
-        for i in grid.x.canonical(Stagger::Cell) {
-            let n00 = j * nxn + i;
-            let (n10, n01, n11) = (n00 + 1, n00 + nxn, n00 + nxn + 1);
-            let k = j * nxc + i;
-            b.x[k] = mean[0] + hy * (a[n01] + a[n11] - a[n00] - a[n10]);
-            b.y[k] = mean[1] - hx * (a[n10] + a[n11] - a[n00] - a[n01]);
-        }
+    // B = (D_y A, −D_x A) + B̄: the cell gradient, rotated.
+    cell_gradient(grid, a, &mut b.y, &mut b.x);
+    for (bx, by) in b.x.iter_mut().zip(b.y.iter_mut()) {
+        *bx += mean[0];
+        *by = mean[1] - *by;
     }
     fill_field(grid, b);
 }

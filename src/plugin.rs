@@ -279,6 +279,23 @@ pub trait InitialField: Send + Sync + Debug {
     fn field(&self, x: f64, y: f64) -> [f64; 2];
 }
 
+/// A uniform field `B = B̄` (`Ā_z = 0`), for problems whose only field is
+/// the mean one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UniformField(pub [f64; 2]);
+
+impl InitialField for UniformField {
+    fn mean_field(&self) -> [f64; 2] {
+        self.0
+    }
+    fn vector_potential(&self, _x: f64, _y: f64) -> f64 {
+        0.0
+    }
+    fn field(&self, _x: f64, _y: f64) -> [f64; 2] {
+        self.0
+    }
+}
+
 // ---------------------------------------------------------------- registry
 
 /// The plugin families.

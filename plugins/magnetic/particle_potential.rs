@@ -107,7 +107,7 @@ struct ParticleRuntime {
     sy: Vec<f64>,
     ws: DepositWorkspace,
     /// Per particle: `Ā − g·x`, and the velocity and its gradient.
-    scratch: [Vec<f64>; 6],
+    scratch: [Vec<f64>; 7],
 }
 
 impl MagneticRuntime for ParticleRuntime {
@@ -179,7 +179,7 @@ impl MagneticRuntime for ParticleRuntime {
     ) -> Result<(), SimulationError> {
         let n = particles.len();
         let pos = (particles.x.as_slice(), particles.y.as_slice());
-        let [_, u, v, ux, vx, uy] = &mut self.scratch;
+        let [_, u, v, ux, vx, uy, vy] = &mut self.scratch;
         if self.mean != [0.0, 0.0] {
             u.resize(n, 0.0);
             v.resize(n, 0.0);
@@ -191,19 +191,17 @@ impl MagneticRuntime for ParticleRuntime {
                 &mut [u, v],
             );
         }
-        let mut vy = Vec::new();
         if self.grad.is_some() {
-            for g in [&mut *ux, &mut *vx, &mut *uy] {
+            for g in [&mut *ux, &mut *vx, &mut *uy, &mut *vy] {
                 g.resize(n, 0.0);
             }
-            vy.resize(n, 0.0);
             ctx.transfers.gather_gradient(
                 ctx.grid,
                 Stagger::Node,
                 pos,
                 &[&state.node_ul, &state.node_vl],
                 &mut [ux, vx],
-                &mut [uy, &mut vy],
+                &mut [uy, vy],
             );
         }
         let [bx, by] = self.mean;

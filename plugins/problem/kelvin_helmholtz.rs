@@ -15,7 +15,9 @@
 
 use crate::error::ScenarioError;
 use crate::exact::vortex_sheet::VortexSheet;
-use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::plugin::{
+    BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
+};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -202,6 +204,7 @@ impl Problem for KelvinHelmholtz {
             h,
             theory,
             series: Vec::new(),
+            field: UniformField([self.b_x, 0.0]),
         }))
     }
 }
@@ -223,6 +226,8 @@ struct KhRuntime {
     theory: f64,
     /// (t, A(t)).
     series: Vec<(f64, f64)>,
+    /// The uniform field along the flow (used when `b_x ≠ 0`).
+    field: UniformField,
 }
 
 impl KhRuntime {
@@ -238,18 +243,6 @@ impl KhRuntime {
         let du = c.u_inner - c.u_outer;
         let s2 = r1 * r2 * du * du / (r1 + r2).powi(2) - 2.0 * b * b / (r1 + r2);
         self.k * s2.max(0.0).sqrt()
-    }
-}
-
-impl InitialField for KhRuntime {
-    fn mean_field(&self) -> [f64; 2] {
-        [self.cfg.b_x, 0.0]
-    }
-    fn vector_potential(&self, _x: f64, _y: f64) -> f64 {
-        0.0
-    }
-    fn field(&self, _x: f64, _y: f64) -> [f64; 2] {
-        [self.cfg.b_x, 0.0]
     }
 }
 
@@ -330,7 +323,7 @@ impl ProblemRuntime for KhRuntime {
     }
 
     fn magnetic(&self) -> Option<&dyn InitialField> {
-        (self.cfg.b_x != 0.0).then_some(self as &dyn InitialField)
+        (self.cfg.b_x != 0.0).then_some(&self.field as &dyn InitialField)
     }
 
     fn errors(&self, _obs: &Observation) -> BTreeMap<String, f64> {

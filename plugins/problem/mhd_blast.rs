@@ -4,7 +4,9 @@
 //! run's health and conservation are its measure.
 
 use crate::error::ScenarioError;
-use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::plugin::{
+    BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
+};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -87,7 +89,7 @@ impl Problem for MhdBlast {
         Ok(Box::new(BlastRuntime {
             cfg: self.clone(),
             centre,
-            b: [self.b0 * a.cos(), self.b0 * a.sin()],
+            field: UniformField([self.b0 * a.cos(), self.b0 * a.sin()]),
         }))
     }
 }
@@ -103,19 +105,7 @@ register_plugin!(
 struct BlastRuntime {
     cfg: MhdBlast,
     centre: [f64; 2],
-    b: [f64; 2],
-}
-
-impl InitialField for BlastRuntime {
-    fn mean_field(&self) -> [f64; 2] {
-        self.b
-    }
-    fn vector_potential(&self, _x: f64, _y: f64) -> f64 {
-        0.0
-    }
-    fn field(&self, _x: f64, _y: f64) -> [f64; 2] {
-        self.b
-    }
+    field: UniformField,
 }
 
 impl ProblemRuntime for BlastRuntime {
@@ -134,7 +124,7 @@ impl ProblemRuntime for BlastRuntime {
     }
 
     fn magnetic(&self) -> Option<&dyn InitialField> {
-        Some(self)
+        Some(&self.field)
     }
 
     fn errors(&self, _obs: &Observation) -> BTreeMap<String, f64> {

@@ -4,7 +4,9 @@
 //! so no error measure beyond the run's health and conservation.
 
 use crate::error::ScenarioError;
-use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::plugin::{
+    BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
+};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -87,6 +89,7 @@ impl Problem for Rotor {
         Ok(Box::new(RotorRuntime {
             cfg: self.clone(),
             centre,
+            field: UniformField([self.b_x, 0.0]),
         }))
     }
 }
@@ -102,18 +105,7 @@ register_plugin!(
 struct RotorRuntime {
     cfg: Rotor,
     centre: [f64; 2],
-}
-
-impl InitialField for RotorRuntime {
-    fn mean_field(&self) -> [f64; 2] {
-        [self.cfg.b_x, 0.0]
-    }
-    fn vector_potential(&self, _x: f64, _y: f64) -> f64 {
-        0.0
-    }
-    fn field(&self, _x: f64, _y: f64) -> [f64; 2] {
-        [self.cfg.b_x, 0.0]
-    }
+    field: UniformField,
 }
 
 impl ProblemRuntime for RotorRuntime {
@@ -141,7 +133,7 @@ impl ProblemRuntime for RotorRuntime {
     }
 
     fn magnetic(&self) -> Option<&dyn InitialField> {
-        Some(self)
+        Some(&self.field)
     }
 
     fn errors(&self, _obs: &Observation) -> BTreeMap<String, f64> {
