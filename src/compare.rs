@@ -11,7 +11,7 @@
 
 use crate::error::ScenarioError;
 use crate::output::atomic::write_atomic;
-use crate::run::{run, RunOptions, Summary};
+use crate::run::{run_to_summary, RunOptions, Summary};
 use crate::scenario::Scenario;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -110,7 +110,8 @@ impl Row {
             errors: s.errors.clone(),
             div_b_max_rel: s.magnetic.as_ref().map(|m| m.div_b_max_rel),
             magnetic_energy_ratio: s.magnetic.as_ref().map(|m| m.magnetic_energy_ratio),
-            energy_rel: Some(s.conservation.energy_rel),
+            // A failed run's conservation errors describe a broken state.
+            energy_rel: (s.status == "completed").then_some(s.conservation.energy_rel),
             steps: s.steps,
             wall_seconds: s.wall_seconds,
             particle_steps_per_second: s.particle_steps_per_second,
@@ -191,26 +192,8 @@ pub fn compare(
             snapshots: false,
         };
         eprintln!("running {}", if label.is_empty() { "base" } else { label });
-        let row = match run(loaded, &run_opts) {
+        let row = match run_to_summary(loaded, &run_opts) {
             Ok(s) => Row::from_summary(label.clone(), &s),
-            Err(crate::run::RunError::Simulation { summary_path, .. }) => {
-                let text = std::fs::read_to_string(&summary_path)?;
-                let s: serde_json::Value = serde_json::from_str(&text)?;
-                Row {
-                    variant: label.clone(),
-                    status: "failed".into(),
-                    failure: s["failure"].as_str().map(String::from),
-                    errors: BTreeMap::new(),
-                    div_b_max_rel: s["magnetic"]["div_b_max_rel"].as_f64(),
-                    magnetic_energy_ratio: None,
-                    energy_rel: None,
-                    steps: s["steps"].as_u64().unwrap_or(0),
-                    wall_seconds: s["wall_seconds"].as_f64().unwrap_or(f64::NAN),
-                    particle_steps_per_second: s["particle_steps_per_second"]
-                        .as_f64()
-                        .unwrap_or(f64::NAN),
-                }
-            }
             Err(crate::run::RunError::Scenario(e)) => Row {
                 variant: label.clone(),
                 status: "failed".into(),

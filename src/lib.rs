@@ -22,6 +22,7 @@ pub mod run;
 pub mod scenario;
 pub mod state;
 pub mod step;
+pub mod study;
 pub mod transfer;
 
 /// The plugin implementations (compiled into the crate, so every

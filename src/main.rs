@@ -66,6 +66,29 @@ enum Command {
         #[arg(long)]
         threads: Option<usize>,
     },
+    /// Run a study (variants × cases × a resolution ladder) and write
+    /// results.csv, results.json, report.md and error plots; resumes from
+    /// the runs an earlier invocation finished.
+    Study {
+        /// Study file (JSON), e.g. scenarios/studies/divergence_control.json.
+        study: PathBuf,
+        /// Output directory (default runs/study_<name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Which ladder of each case (`default`; the shipped studies also
+        /// have `full`).
+        #[arg(long, default_value = "default")]
+        ladder: String,
+        /// Runs at the same time (default 1: wall times stay comparable).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
+        /// Worker threads per run (default: the cores divided among the jobs).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// List the runs (every one checked and built) without running them.
+        #[arg(long)]
+        plan: bool,
+    },
     /// List every registered plugin by family.
     Plugins {
         /// Machine-readable output.
@@ -82,6 +105,20 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// The command line as typed, quoted where the shell needs it.
+fn command_line() -> String {
+    std::iter::once("flipmhd".to_string())
+        .chain(std::env::args().skip(1).map(|a| {
+            if a.contains([' ', '{', '"']) {
+                format!("'{a}'")
+            } else {
+                a
+            }
+        }))
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn real_main() -> anyhow::Result<()> {
@@ -144,16 +181,7 @@ fn real_main() -> anyhow::Result<()> {
             let out_dir = out.unwrap_or_else(|| {
                 PathBuf::from("runs").join(format!("compare_{}", base.scenario.name))
             });
-            let command = std::iter::once("flipmhd".to_string())
-                .chain(std::env::args().skip(1).map(|a| {
-                    if a.contains([' ', '{', '"']) {
-                        format!("'{a}'")
-                    } else {
-                        a
-                    }
-                }))
-                .collect::<Vec<_>>()
-                .join(" ");
+            let command = command_line();
             let opts = flipmhd::compare::CompareOptions {
                 out_dir: out_dir.clone(),
                 threads,
@@ -166,6 +194,57 @@ fn real_main() -> anyhow::Result<()> {
                 "
 tables in {}",
                 out_dir.display()
+            );
+        }
+        Command::Study {
+            study,
+            out,
+            ladder,
+            jobs,
+            threads,
+            plan,
+        } => {
+            let spec = flipmhd::study::StudySpec::load(&study)?;
+            if plan {
+                let runs = flipmhd::study::plan(&study, &ladder)?;
+                for r in &runs {
+                    println!(
+                        "{} / {} / {}: {} particles, in {}",
+                        r.case, r.variant, r.rung, r.particles, r.run_dir
+                    );
+                }
+                println!(
+                    "study {}, ladder `{ladder}`: {} runs",
+                    spec.name,
+                    runs.len()
+                );
+                return Ok(());
+            }
+            let out_dir =
+                out.unwrap_or_else(|| PathBuf::from("runs").join(format!("study_{}", spec.name)));
+            let opts = flipmhd::study::StudyOptions {
+                out_dir: out_dir.clone(),
+                ladder,
+                jobs,
+                threads,
+                command: command_line(),
+                progress: true,
+            };
+            let outcome = flipmhd::study::study(&study, &opts)?;
+            let failed = outcome
+                .results
+                .rows
+                .iter()
+                .filter(|r| r.status != "completed")
+                .count();
+            println!(
+                "study {}: {} runs ({} run now, {} reused, {} failed); report in {}",
+                outcome.results.study,
+                outcome.results.rows.len(),
+                outcome.ran,
+                outcome.reused,
+                failed,
+                out_dir.join("report.md").display()
             );
         }
         Command::Check { scenario, set } => {

@@ -260,6 +260,12 @@ pub trait ProblemRuntime: Send + Sync + Debug {
     /// The problem's own error measures at the end of the run, against its
     /// exact or reference solution (empty when it has none).
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64>;
+    /// The measure of [`errors`](Self::errors) that best says how far the run
+    /// is from the solution: what a study plots and fits when the study does
+    /// not name one (`None`: the problem has no such measure).
+    fn primary_error(&self) -> Option<&'static str> {
+        None
+    }
     /// The initial magnetic field, for magnetic problems (`None`: a
     /// hydrodynamic problem, which needs no magnetic strategy).
     fn magnetic(&self) -> Option<&dyn InitialField> {

@@ -53,9 +53,11 @@ pub enum RunError {
     #[error("{error}\n  the summary of the failed run is in {summary_path}")]
     Simulation {
         /// What failed.
-        error: SimulationError,
+        error: Box<SimulationError>,
         /// Where the summary went.
         summary_path: String,
+        /// The summary of the failed run, as written.
+        summary: Box<Summary>,
     },
     /// An output could not be written.
     #[error(transparent)]
@@ -130,6 +132,9 @@ pub struct Summary {
     pub health: Health,
     /// The problem's own error measures against its exact or reference solution.
     pub errors: BTreeMap<String, f64>,
+    /// Which of `errors` is the problem's principal measure (what studies plot).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub primary_error: Option<String>,
     /// Things to know about this result (e.g. an error measure that could
     /// not be computed).
     pub warnings: Vec<String>,
@@ -426,6 +431,16 @@ pub fn run(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunErr
     }
 }
 
+/// [`run`], with a failed simulation returned as its summary (status
+/// `failed`, already written): only errors that leave no summary (scenario,
+/// output, threads) are `Err`.
+pub fn run_to_summary(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunError> {
+    match run(loaded, opts) {
+        Err(RunError::Simulation { summary, .. }) => Ok(*summary),
+        other => other,
+    }
+}
+
 fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunError> {
     let scn = &loaded.scenario;
     let mut sim = Simulation::new(scn)?;
@@ -604,6 +619,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             solver: sim.solver_counters(),
         },
         errors,
+        primary_error: sim.primary_error().map(String::from),
         phases: sim.phases,
         energy: {
             let t = totals(&sim);
@@ -636,8 +652,9 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     match failure {
         None => Ok(summary),
         Some(error) => Err(RunError::Simulation {
-            error,
+            error: Box::new(error),
             summary_path: path.display().to_string(),
+            summary: Box::new(summary),
         }),
     }
 }

@@ -261,6 +261,11 @@ impl Simulation {
         self.problem.errors(&self.observation())
     }
 
+    /// The problem's principal error measure (a key of [`Self::problem_errors`]).
+    pub fn primary_error(&self) -> Option<&'static str> {
+        self.problem.primary_error()
+    }
+
     /// Re-projects the particles to the grid (steps 1 and 2 only), so that the
     /// grid state describes the particles at the current time.
     pub fn refresh_grid(&mut self) -> Result<(), SimulationError> {

@@ -118,6 +118,10 @@ struct BlastRuntime {
 }
 
 impl ProblemRuntime for BlastRuntime {
+    fn primary_error(&self) -> Option<&'static str> {
+        Some("shock_radius_rel_error")
+    }
+
     fn initial_state(&self, x: f64, y: f64) -> FluidState {
         let r = (x - self.cfg.centre[0]).hypot(y - self.cfg.centre[1]);
         FluidState {

@@ -131,6 +131,10 @@ impl InitialField for BrioWuRuntime {
 }
 
 impl ProblemRuntime for BrioWuRuntime {
+    fn primary_error(&self) -> Option<&'static str> {
+        Some("density_l1")
+    }
+
     fn initial_state(&self, x: f64, _y: f64) -> FluidState {
         let s = if x < self.cfg.x0 {
             self.cfg.left

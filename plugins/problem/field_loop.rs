@@ -141,6 +141,10 @@ impl InitialField for LoopRuntime {
 }
 
 impl ProblemRuntime for LoopRuntime {
+    fn primary_error(&self) -> Option<&'static str> {
+        Some("b_l1")
+    }
+
     fn initial_state(&self, _x: f64, _y: f64) -> FluidState {
         FluidState {
             rho: self.cfg.rho,

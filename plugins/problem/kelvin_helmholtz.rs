@@ -303,6 +303,11 @@ impl KhRuntime {
 }
 
 impl ProblemRuntime for KhRuntime {
+    fn primary_error(&self) -> Option<&'static str> {
+        // The MHD set-up has no compressible theory to be wrong against.
+        (self.cfg.b_x == 0.0).then_some("growth_rate_rel_error")
+    }
+
     fn initial_state(&self, x: f64, y: f64) -> FluidState {
         let c = &self.cfg;
         let eta = (y - self.y0) / self.h;

@@ -227,6 +227,10 @@ impl InitialField for WaveRuntime {
 }
 
 impl ProblemRuntime for WaveRuntime {
+    fn primary_error(&self) -> Option<&'static str> {
+        Some("rms_l1")
+    }
+
     fn initial_state(&self, x: f64, y: f64) -> FluidState {
         let e = self.exact(x, y, 0.0);
         FluidState {

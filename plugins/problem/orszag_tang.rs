@@ -72,6 +72,10 @@ impl InitialField for OtRuntime {
 }
 
 impl ProblemRuntime for OtRuntime {
+    fn primary_error(&self) -> Option<&'static str> {
+        Some("density_l1")
+    }
+
     fn initial_state(&self, x: f64, y: f64) -> FluidState {
         let (x, y) = (x - self.lo[0], y - self.lo[1]);
         FluidState {

@@ -90,6 +90,10 @@ impl DriftRuntime {
 }
 
 impl ProblemRuntime for DriftRuntime {
+    fn primary_error(&self) -> Option<&'static str> {
+        Some("velocity_noise_rms")
+    }
+
     fn initial_state(&self, _x: f64, _y: f64) -> FluidState {
         FluidState {
             rho: self.cfg.rho,

@@ -85,6 +85,26 @@ pub enum SeriesStyle {
     Line,
     /// Unconnected filled circles.
     Points,
+    /// Points joined by a line, each point marked by a filled circle.
+    LinePoints,
+    /// A dashed dark-grey line (reference slopes, guides); it does not take
+    /// a colour from the palette.
+    Dashed,
+    /// A dotted dark-grey line (a second guide beside a dashed one); no
+    /// palette colour either.
+    Dotted,
+}
+
+/// A text label at a data point of a [`line_png_labelled`] plot (drawn
+/// just above and right of the point).
+#[derive(Debug, Clone)]
+pub struct PointLabel {
+    /// Abscissa in data units.
+    pub x: f64,
+    /// Ordinate in data units.
+    pub y: f64,
+    /// The text.
+    pub text: String,
 }
 
 /// One data set of a [`line_png`] plot.
@@ -1005,6 +1025,63 @@ pub fn line_png(
     log_x: bool,
     log_y: bool,
 ) -> Result<Vec<u8>, PlotError> {
+    line_png_labelled(title, x_label, y_label, series, log_x, log_y, &[])
+}
+
+/// Splits a polyline (axis coordinates) into dashes and gaps of length
+/// `dash`, measured in axis-normalised units (1 = the width of the plot).
+fn dashes(seg: &[(f64, f64)], xr: (f64, f64), yr: (f64, f64), dash: f64) -> Vec<Vec<(f64, f64)>> {
+    let dash = dash.max(1e-4);
+    let (sx, sy) = ((xr.1 - xr.0).max(1e-300), (yr.1 - yr.0).max(1e-300));
+    let mut out = Vec::new();
+    let mut on = true;
+    let mut left = dash;
+    let mut cur = vec![];
+    for w in seg.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let len = (((b.0 - a.0) / sx).powi(2) + ((b.1 - a.1) / sy).powi(2)).sqrt();
+        let mut t = 0.0;
+        if on && cur.is_empty() {
+            cur.push(a);
+        }
+        while len > 0.0 && (1.0 - t) * len > left {
+            t += left / len;
+            let p = (a.0 + t * (b.0 - a.0), a.1 + t * (b.1 - a.1));
+            if on {
+                cur.push(p);
+                out.push(std::mem::take(&mut cur));
+            } else {
+                cur.push(p);
+            }
+            on = !on;
+            left = dash;
+        }
+        left -= (1.0 - t) * len;
+        if on {
+            cur.push(b);
+        }
+    }
+    if on && cur.len() > 1 {
+        out.push(cur);
+    }
+    out
+}
+
+/// [`line_png`] with text labels at data points (e.g. the resolution of
+/// each point of a convergence plot). Labels at points that cannot be drawn
+/// (non-positive on a logarithmic axis, non-finite) are skipped.
+///
+/// # Errors
+/// As [`line_png`].
+pub fn line_png_labelled(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    log_x: bool,
+    log_y: bool,
+    labels: &[PointLabel],
+) -> Result<Vec<u8>, PlotError> {
     ensure_fonts();
     if series.is_empty() {
         return Err(PlotError::EmptyInput("no series".to_string()));
@@ -1104,10 +1181,75 @@ pub fn line_png(
         // Lines first, so that markers stay visible on top of them.
         let mut order: Vec<usize> = (0..series.len()).collect();
         order.sort_by_key(|&k| series[k].style == SeriesStyle::Points);
+        // Dashed guides take no palette colour.
+        let palette_index: Vec<usize> = series
+            .iter()
+            .scan(0usize, |n, s| {
+                let k = *n;
+                if !matches!(s.style, SeriesStyle::Dashed | SeriesStyle::Dotted) {
+                    *n += 1;
+                }
+                Some(k)
+            })
+            .collect();
         for k in order {
             let (s, p) = (&series[k], &prepared[k]);
-            let colour = PALETTE[k % PALETTE.len()];
+            let colour = PALETTE[palette_index[k] % PALETTE.len()];
             let anno = match s.style {
+                SeriesStyle::Dashed | SeriesStyle::Dotted => {
+                    let dotted = s.style == SeriesStyle::Dotted;
+                    let style = RGBColor(70, 70, 70).stroke_width(1);
+                    let dash = if dotted { 0.007 } else { 0.025 };
+                    let pieces: Vec<Vec<(f64, f64)>> = p
+                        .segments
+                        .iter()
+                        .flat_map(|seg| dashes(seg, xr, yr, dash))
+                        .collect();
+                    let anno = chart
+                        .draw_series(pieces.into_iter().map(|d| PathElement::new(d, style)))
+                        .map_err(drawing_error)?;
+                    if !s.name.is_empty() {
+                        let piece =
+                            move |a: i32, b: i32| PathElement::new(vec![(a, 0), (b, 0)], style);
+                        if dotted {
+                            anno.legend(move |(x, y)| {
+                                EmptyElement::at((x, y))
+                                    + piece(0, 2)
+                                    + piece(5, 7)
+                                    + piece(10, 12)
+                                    + piece(15, 17)
+                                    + piece(20, 22)
+                            });
+                        } else {
+                            anno.legend(move |(x, y)| {
+                                EmptyElement::at((x, y)) + piece(0, 8) + piece(14, 22)
+                            });
+                        }
+                    }
+                    anno
+                }
+                SeriesStyle::LinePoints => {
+                    let line = colour.stroke_width(2);
+                    let dot = colour.filled();
+                    chart
+                        .draw_series(
+                            p.segments
+                                .iter()
+                                .map(|seg| PathElement::new(seg.clone(), line)),
+                        )
+                        .map_err(drawing_error)?;
+                    let anno = chart
+                        .draw_series(p.segments.iter().flatten().map(|&q| Circle::new(q, 4, dot)))
+                        .map_err(drawing_error)?;
+                    if !s.name.is_empty() {
+                        anno.legend(move |(x, y)| {
+                            EmptyElement::at((x, y))
+                                + PathElement::new(vec![(0, 0), (22, 0)], line)
+                                + Circle::new((11, 0), 4, dot)
+                        });
+                    }
+                    anno
+                }
                 SeriesStyle::Line => {
                     let style = colour.stroke_width(2);
                     let anno = chart
@@ -1144,6 +1286,28 @@ pub fn line_png(
                 anno.label(s.name);
             }
         }
+        let tf = |v: f64, log: bool| {
+            if log {
+                (v > 0.0).then(|| v.log10())
+            } else {
+                Some(v)
+            }
+        };
+        let placed: Vec<((f64, f64), &str)> = labels
+            .iter()
+            .filter_map(|l| match (tf(l.x, log_x), tf(l.y, log_y)) {
+                (Some(a), Some(b)) if a.is_finite() && b.is_finite() => {
+                    Some(((a, b), l.text.as_str()))
+                }
+                _ => None,
+            })
+            .collect();
+        let label_font = font(TICK_PX - 2.0).color(&RGBColor(60, 60, 60));
+        chart
+            .draw_series(placed.into_iter().map(|(q, text)| {
+                EmptyElement::at(q) + Text::new(text.to_string(), (6, -18), label_font.clone())
+            }))
+            .map_err(drawing_error)?;
 
         if series.iter().any(|s| !s.name.is_empty()) {
             chart
