@@ -77,7 +77,10 @@ pub struct CaseSpec {
     pub set: BTreeMap<String, serde_json::Value>,
     /// How a rung given as a number of cells sets the grid: `xy` (default)
     /// sets `grid.nx` and scales `grid.ny` by the same factor; `x` sets
-    /// `grid.nx` only (quasi-one-dimensional strips).
+    /// `grid.nx` only; `strip` sets `grid.nx`, keeps `grid.ny` and scales
+    /// the domain's y extent so that the cells keep their shape
+    /// (quasi-one-dimensional strips, periodic in y: the time step then
+    /// follows Δx as it would in one dimension).
     #[serde(default)]
     pub scale: Scale,
     /// Named ladders (`default` is run unless `--ladder` names another).
@@ -89,6 +92,29 @@ pub struct CaseSpec {
     /// Variants of the study this case runs (default: all).
     #[serde(default)]
     pub variants: Option<Vec<String>>,
+    /// Published or measured figures of other codes on the same problem
+    /// and measure, drawn beside the variants and competing in the
+    /// fastest-to-target table.
+    #[serde(default)]
+    pub peers: Vec<Peer>,
+}
+
+/// Another code's errors on a case (for comparison, not run here).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Peer {
+    /// Name in tables and legends, e.g. `Athena++`.
+    pub name: String,
+    /// Where the figures come from.
+    pub source: String,
+    /// Cells along x of each point.
+    pub resolution: Vec<usize>,
+    /// The case's error measure at each point.
+    pub error: Vec<f64>,
+    /// Wall seconds of each point (empty: not known; the point is then
+    /// drawn against resolution only).
+    #[serde(default)]
+    pub wall_seconds: Vec<f64>,
 }
 
 /// How a numeric rung scales the grid.
@@ -100,6 +126,8 @@ pub enum Scale {
     Xy,
     /// `grid.nx = n` only.
     X,
+    /// `grid.nx = n`, `grid.ny` kept, the y extent scaled with `1/n`.
+    Strip,
 }
 
 /// One rung of a ladder: cells along x, or explicit overrides.
@@ -285,6 +313,9 @@ pub struct CaseInfo {
     pub error: Option<String>,
     /// Target errors named by the study (empty: chosen from the results).
     pub targets: Vec<f64>,
+    /// Other codes' figures.
+    #[serde(default)]
+    pub peers: Vec<Peer>,
 }
 
 /// The results file.
@@ -432,6 +463,36 @@ impl StudySpec {
                     ));
                 }
             }
+            for (j, p) in c.peers.iter().enumerate() {
+                let field = format!("cases[{k}].peers[{j}]");
+                let n = p.resolution.len();
+                if n == 0
+                    || p.error.len() != n
+                    || !(p.wall_seconds.is_empty() || p.wall_seconds.len() == n)
+                {
+                    return Err(ScenarioError::invalid(
+                        field,
+                        format!(
+                            "has {n} resolutions, {} errors and {} wall times",
+                            p.error.len(),
+                            p.wall_seconds.len()
+                        ),
+                        "give one error (and, if known, one wall time) per resolution",
+                    ));
+                }
+                if p.error
+                    .iter()
+                    .chain(&p.wall_seconds)
+                    .any(|v| !(v.is_finite() && *v > 0.0))
+                    || p.resolution.contains(&0)
+                {
+                    return Err(ScenarioError::invalid(
+                        field,
+                        "holds a value that is not positive",
+                        "errors, wall times and resolutions of a peer are positive numbers",
+                    ));
+                }
+            }
             if let Some(vs) = &c.variants {
                 for v in vs {
                     if !self.variants.iter().any(|x| &x.name == v) {
@@ -475,6 +536,7 @@ impl StudySpec {
                 scenario: c.scenario.display().to_string(),
                 error: c.error.clone(),
                 targets: c.targets.clone(),
+                peers: c.peers.clone(),
             });
             let rungs = c.ladders.get(ladder).ok_or_else(|| {
                 anyhow!(
@@ -495,10 +557,19 @@ impl StudySpec {
                     match rung {
                         Rung::Cells(n) => {
                             sets.push(format!("grid.nx={n}"));
-                            if c.scale == Scale::Xy {
-                                let ny =
-                                    ((ny0 as f64 * *n as f64 / nx0 as f64).round() as usize).max(1);
-                                sets.push(format!("grid.ny={ny}"));
+                            match c.scale {
+                                Scale::Xy => {
+                                    let ny = ((ny0 as f64 * *n as f64 / nx0 as f64).round()
+                                        as usize)
+                                        .max(1);
+                                    sets.push(format!("grid.ny={ny}"));
+                                }
+                                Scale::X => {}
+                                Scale::Strip => {
+                                    let [y0, y1] = base.scenario.domain.y;
+                                    let y1 = y0 + (y1 - y0) * nx0 as f64 / *n as f64;
+                                    sets.push(format!("domain.y={}", serde_json::json!([y0, y1])));
+                                }
                             }
                         }
                         Rung::Set(map) => sets.extend(map.iter().map(|(p, x)| override_spec(p, x))),
@@ -823,7 +894,10 @@ fn ladder_points<'a>(rows: &'a [StudyRow], case: &str, variant: &str) -> Vec<&'a
         .collect()
 }
 
-fn completed(rs: &[&StudyRow]) -> Vec<(usize, f64, f64)> {
+/// A ladder's completed points: (cells along x, wall seconds, error).
+type Points = Vec<(usize, f64, f64)>;
+
+fn completed(rs: &[&StudyRow]) -> Points {
     rs.iter()
         .filter(|r| r.status == "completed")
         .filter_map(|r| r.error.map(|e| (r.resolution, r.wall_seconds, e)))
@@ -844,7 +918,10 @@ pub struct Convergence {
 
 /// Fits one variant's ladder.
 pub fn convergence(rows: &[&StudyRow]) -> Convergence {
-    let pts = completed(rows);
+    fit_points(&completed(rows))
+}
+
+fn fit_points(pts: &Points) -> Convergence {
     let order = fit_loglog(
         &pts.iter()
             .map(|&(n, _, e)| (n as f64, e))
@@ -962,8 +1039,30 @@ fn plot_name(case: &str, what: &str) -> String {
     format!("{}_{what}.png", slug(case))
 }
 
-/// A ladder's completed points: (cells along x, wall seconds, error).
-type Points = Vec<(usize, f64, f64)>;
+/// Each variant's completed points, then each peer's (named `<peer>
+/// (peer)`; wall seconds NaN where the peer gives none).
+fn case_lines(results: &StudyResults, case: &str) -> Vec<(String, Points)> {
+    let mut out: Vec<(String, Points)> = variants_in(&results.rows, case)
+        .into_iter()
+        .map(|v| {
+            let pts = completed(&ladder_points(&results.rows, case, &v));
+            (v, pts)
+        })
+        .collect();
+    if let Some(info) = results.cases.iter().find(|c| c.name == case) {
+        for p in &info.peers {
+            let pts = p
+                .resolution
+                .iter()
+                .zip(&p.error)
+                .enumerate()
+                .map(|(k, (&n, &e))| (n, p.wall_seconds.get(k).copied().unwrap_or(f64::NAN), e))
+                .collect();
+            out.push((format!("{} (peer)", p.name), pts));
+        }
+    }
+    out
+}
 
 fn write_plots(results: &StudyResults, case: &str, dir: &Path) -> anyhow::Result<Vec<String>> {
     let rows = &results.rows;
@@ -973,14 +1072,22 @@ fn write_plots(results: &StudyResults, case: &str, dir: &Path) -> anyhow::Result
         .find(|r| r.case == case && r.error_measure.is_some())
         .and_then(|r| r.error_measure.clone())
         .unwrap_or_else(|| "error".into());
-    let data: Vec<(String, Points)> = variants
+    if variants
         .iter()
-        .map(|v| (v.clone(), completed(&ladder_points(rows, case, v))))
-        .filter(|(_, p)| !p.is_empty())
-        .collect();
-    if data.is_empty() {
+        .all(|v| completed(&ladder_points(rows, case, v)).is_empty())
+    {
         return Ok(Vec::new());
     }
+    let all: Vec<(String, Points)> = case_lines(results, case)
+        .into_iter()
+        .filter(|(_, p)| !p.is_empty())
+        .collect();
+    // Against wall time: only lines whose every wall time is known.
+    let data: Vec<(String, Points)> = all
+        .iter()
+        .filter(|(_, p)| p.iter().all(|q| q.1.is_finite()))
+        .cloned()
+        .collect();
     let cols: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)> = data
         .iter()
         .map(|(_, p)| {
@@ -1029,22 +1136,32 @@ fn write_plots(results: &StudyResults, case: &str, dir: &Path) -> anyhow::Result
 
     // Error against resolution, with reference slopes 1 and 2 through the
     // geometric mean of the coarsest errors.
+    let cols: Vec<(Vec<f64>, Vec<f64>)> = all
+        .iter()
+        .map(|(_, p)| {
+            (
+                p.iter().map(|q| q.0 as f64).collect(),
+                p.iter().map(|q| q.2).collect(),
+            )
+        })
+        .collect();
     let (nmin, nmax) = cols
         .iter()
         .flat_map(|c| c.0.iter().copied())
         .fold((f64::INFINITY, 0.0f64), |(a, b), n| (a.min(n), b.max(n)));
-    let coarse: Vec<f64> = data
+    let coarse: Vec<f64> = all
         .iter()
+        .filter(|(name, _)| !name.ends_with(" (peer)"))
         .filter_map(|(_, p)| p.iter().find(|q| q.0 as f64 == nmin).map(|q| q.2))
         .collect();
     let anchor = (coarse.iter().map(|e| e.ln()).sum::<f64>() / coarse.len().max(1) as f64).exp();
     let ref_x = vec![nmin, nmax];
     let ref1 = vec![anchor, anchor * nmin / nmax];
     let ref2 = vec![anchor, anchor * (nmin / nmax).powi(2)];
-    let mut series: Vec<Series> = data
+    let mut series: Vec<Series> = all
         .iter()
         .zip(&cols)
-        .map(|((name, _), (n, _, e))| Series {
+        .map(|((name, _), (n, e))| Series {
             name,
             x: n,
             y: e,
@@ -1053,13 +1170,13 @@ fn write_plots(results: &StudyResults, case: &str, dir: &Path) -> anyhow::Result
         .collect();
     if nmax > nmin && anchor.is_finite() && anchor > 0.0 {
         series.push(Series {
-            name: "order 1",
+            name: "N^-1 (reference)",
             x: &ref_x,
             y: &ref1,
             style: SeriesStyle::Dashed,
         });
         series.push(Series {
-            name: "order 2",
+            name: "N^-2 (reference)",
             x: &ref_x,
             y: &ref2,
             style: SeriesStyle::Dotted,
@@ -1130,18 +1247,25 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
                 scenario
             }
         ));
-        s.push_str(&format!(
-            "![error against wall time]({})\n![error against resolution]({})\n\n",
-            plot_name(&case, "error_vs_wall"),
-            plot_name(&case, "error_vs_resolution")
-        ));
+        let plotted = variants
+            .iter()
+            .any(|v| !completed(&ladder_points(rows, &case, v)).is_empty());
+        if plotted {
+            s.push_str(&format!(
+                "![error against wall time]({})\n![error against resolution]({})\n\n",
+                plot_name(&case, "error_vs_wall"),
+                plot_name(&case, "error_vs_resolution")
+            ));
+        } else {
+            s.push_str("No completed run has a positive error: nothing to plot or fit.\n\n");
+        }
 
         // Fitted orders.
         s.push_str("### Convergence\n\n| variant | order in resolution (fit) | between rungs | error ∝ wall^s, s = | finest error | its wall s | failed rungs |\n|---|---|---|---|---|---|---|\n");
-        for v in &variants {
+        let lines = case_lines(results, &case);
+        for (v, pts) in &lines {
             let lp = ladder_points(rows, &case, v);
-            let c = convergence(&lp);
-            let pts = completed(&lp);
+            let c = fit_points(pts);
             let last = pts.last();
             let fails: Vec<&str> = lp
                 .iter()
@@ -1162,7 +1286,8 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
                 },
                 c.wall_slope.map_or("–".into(), |o| format!("{o:.2}")),
                 sci(last.map(|q| q.2)),
-                last.map_or("–".into(), |q| secs(q.1)),
+                last.filter(|q| q.1.is_finite())
+                    .map_or("–".into(), |q| secs(q.1)),
                 if fails.is_empty() {
                     "–".into()
                 } else {
@@ -1195,15 +1320,15 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
             }
         };
         if !targets.is_empty() {
-            s.push_str("### Fastest to each target error\n\nWall seconds interpolated log–log between the rungs that bracket the target (`≤`: the coarsest rung is already below it).\n\n| target | fastest | wall s | runner-up | wall s | × | not reached by |\n|---|---|---|---|---|---|---|\n");
+            s.push_str("### Fastest to each target error\n\nWall seconds interpolated log–log between the rungs that bracket the target (`≤`: the coarsest rung is already below it). Peers (other codes' figures, where their wall times are known) compete too.\n\n| target | fastest | wall s | runner-up | wall s | × | all that reach it (wall s) | not reached by |\n|---|---|---|---|---|---|---|---|\n");
             for t in &targets {
                 let mut times: Vec<(String, f64, bool)> = Vec::new();
                 let mut missed = Vec::new();
-                for v in &variants {
-                    let pts: Vec<(f64, f64)> = completed(&ladder_points(rows, &case, v))
-                        .iter()
-                        .map(|q| (q.1, q.2))
-                        .collect();
+                for (v, pts) in &lines {
+                    if pts.iter().any(|q| !q.1.is_finite()) {
+                        continue;
+                    }
+                    let pts: Vec<(f64, f64)> = pts.iter().map(|q| (q.1, q.2)).collect();
                     match time_to_target(&pts, *t) {
                         Some((w, bound)) => times.push((v.clone(), w, bound)),
                         None => missed.push(v.as_str()),
@@ -1223,8 +1348,13 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
                     (Some(a), Some(b)) if a.1 > 0.0 => format!("{:.2}", b.1 / a.1),
                     _ => "–".into(),
                 };
+                let every = times
+                    .iter()
+                    .map(|(v, w, b)| format!("{v} {}{}", if *b { "≤ " } else { "" }, secs(*w)))
+                    .collect::<Vec<_>>()
+                    .join("; ");
                 s.push_str(&format!(
-                    "| {t:.0e} | {v1} | {w1} | {v2} | {w2} | {ratio} | {} |\n",
+                    "| {t:.0e} | {v1} | {w1} | {v2} | {w2} | {ratio} | {every} | {} |\n",
                     if missed.is_empty() {
                         "–".into()
                     } else {

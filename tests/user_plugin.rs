@@ -51,6 +51,9 @@ impl ProblemRuntime for StepRuntime {
         let mx: f64 = (0..p.len()).map(|k| p.m[k] * p.u[k]).sum();
         BTreeMap::from([("momentum_x".to_string(), mx)])
     }
+    fn primary_error(&self) -> Option<&'static str> {
+        Some("momentum_x")
+    }
 }
 
 register_plugin!(
@@ -126,4 +129,41 @@ fn user_plugins_are_registered_and_run() {
     // total x momentum stays zero to round-off (1e-12 of the mass × sound speed).
     assert!(s.errors["momentum_x"].abs() < 1e-12, "{:?}", s.errors);
     assert_eq!(s.plugins["kernel"]["type"], "user_tent");
+}
+
+/// The user's problem joins a study with no change to the study code: its
+/// own error measure (named by `primary_error`) is what the study tabulates.
+#[test]
+fn user_problem_joins_a_study() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("user.json"), SCENARIO).unwrap();
+    let study = dir.path().join("study.json");
+    std::fs::write(
+        &study,
+        r#"{"name": "user", "variants": [
+             {"name": "user tent", "set": {}},
+             {"name": "quadratic", "set": {"kernel": {"type": "bspline", "order": 2}}}],
+           "cases": [{"scenario": "user.json", "scale": "strip", "ladders": {"default": [16, 32]}}]}"#,
+    )
+    .unwrap();
+    let opts = flipmhd::study::StudyOptions {
+        out_dir: dir.path().join("out"),
+        ladder: "default".into(),
+        jobs: 1,
+        threads: Some(1),
+        command: "flipmhd study study.json".into(),
+        progress: false,
+    };
+    let outcome = flipmhd::study::study(&study, &opts).expect("the study runs");
+    let rows = &outcome.results.rows;
+    assert_eq!(rows.len(), 4);
+    for r in rows {
+        assert_eq!(r.status, "completed");
+        assert_eq!(r.error_measure.as_deref(), Some("momentum_x"));
+        // Exact symmetry: zero momentum to round-off (as above); the
+        // absolute value is what the study keeps.
+        assert!(r.error.is_some_and(|e| e < 1e-12), "{r:?}");
+    }
+    let report = std::fs::read_to_string(dir.path().join("out/report.md")).unwrap();
+    assert!(report.contains("momentum_x"));
 }

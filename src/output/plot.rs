@@ -1293,15 +1293,25 @@ pub fn line_png_labelled(
                 Some(v)
             }
         };
-        let placed: Vec<((f64, f64), &str)> = labels
-            .iter()
-            .filter_map(|l| match (tf(l.x, log_x), tf(l.y, log_y)) {
-                (Some(a), Some(b)) if a.is_finite() && b.is_finite() => {
-                    Some(((a, b), l.text.as_str()))
-                }
-                _ => None,
-            })
-            .collect();
+        let mut placed: Vec<((f64, f64), &str)> = Vec::new();
+        for l in labels {
+            let (Some(a), Some(b)) = (tf(l.x, log_x), tf(l.y, log_y)) else {
+                continue;
+            };
+            if !(a.is_finite() && b.is_finite()) {
+                continue;
+            }
+            // The same text at (nearly) the same place once: coinciding
+            // points of several series would print it on top of itself.
+            let near = |q: &((f64, f64), &str)| {
+                q.1 == l.text
+                    && ((q.0 .0 - a) / (xr.1 - xr.0)).abs() < 0.04
+                    && ((q.0 .1 - b) / (yr.1 - yr.0)).abs() < 0.04
+            };
+            if !placed.iter().any(near) {
+                placed.push(((a, b), l.text.as_str()));
+            }
+        }
         let label_font = font(TICK_PX - 2.0).color(&RGBColor(60, 60, 60));
         chart
             .draw_series(placed.into_iter().map(|(q, text)| {
