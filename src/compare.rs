@@ -11,10 +11,9 @@
 
 use crate::error::ScenarioError;
 use crate::output::atomic::write_atomic;
-use crate::run::{run_to_summary, RunOptions, Summary};
+use crate::run::{run_to_summary, RunOptions};
 use crate::scenario::Scenario;
-use serde::Serialize;
-use std::collections::BTreeMap;
+use crate::study::{RowPlace, StudyRow};
 use std::path::{Path, PathBuf};
 
 /// One `--vary key=v1,v2,…`.
@@ -75,49 +74,9 @@ impl Variation {
     }
 }
 
-/// One run of a comparison.
-#[derive(Debug, Clone, Serialize)]
-pub struct Row {
-    /// The varied values, `key=value` joined by `, `.
-    pub variant: String,
-    /// `completed` or `failed`.
-    pub status: String,
-    /// The failure, if any.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub failure: Option<String>,
-    /// The problem's error measures.
-    pub errors: BTreeMap<String, f64>,
-    /// Largest `max |∇·B| Δ / max |B|` over the run (magnetic scenes).
-    pub div_b_max_rel: Option<f64>,
-    /// Final over initial magnetic energy (magnetic scenes).
-    pub magnetic_energy_ratio: Option<f64>,
-    /// Relative total-energy error.
-    pub energy_rel: Option<f64>,
-    /// Steps.
-    pub steps: u64,
-    /// Wall seconds of the run.
-    pub wall_seconds: f64,
-    /// Particle-steps per second.
-    pub particle_steps_per_second: f64,
-}
-
-impl Row {
-    fn from_summary(variant: String, s: &Summary) -> Row {
-        Row {
-            variant,
-            status: s.status.clone(),
-            failure: s.failure.clone(),
-            errors: s.errors.clone(),
-            div_b_max_rel: s.magnetic.as_ref().map(|m| m.div_b_max_rel),
-            magnetic_energy_ratio: s.magnetic.as_ref().map(|m| m.magnetic_energy_ratio),
-            // A failed run's conservation errors describe a broken state.
-            energy_rel: (s.status == "completed").then_some(s.conservation.energy_rel),
-            steps: s.steps,
-            wall_seconds: s.wall_seconds,
-            particle_steps_per_second: s.particle_steps_per_second,
-        }
-    }
-}
+/// One run of a comparison: a study row (case = the scenario's name, one
+/// rung).
+pub type Row = StudyRow;
 
 /// How to compare.
 #[derive(Debug, Clone)]
@@ -192,23 +151,18 @@ pub fn compare(
             snapshots: false,
         };
         eprintln!("running {}", if label.is_empty() { "base" } else { label });
-        let row = match run_to_summary(loaded, &run_opts) {
-            Ok(s) => Row::from_summary(label.clone(), &s),
-            Err(crate::run::RunError::Scenario(e)) => Row {
-                variant: label.clone(),
-                status: "failed".into(),
-                failure: Some(e.to_string()),
-                errors: BTreeMap::new(),
-                div_b_max_rel: None,
-                magnetic_energy_ratio: None,
-                energy_rel: None,
-                steps: 0,
-                wall_seconds: 0.0,
-                particle_steps_per_second: 0.0,
-            },
-            // An output that cannot be written ends the comparison.
-            Err(e) => return Err(e.into()),
+        let place = RowPlace {
+            case: loaded.scenario.name.clone(),
+            variant: label.clone(),
+            rung: format!("{}x{}", loaded.scenario.grid.nx, loaded.scenario.grid.ny),
+            resolution: loaded.scenario.grid.nx,
+            run_dir: run_opts.out_dir.display().to_string(),
+            error: None,
+            concurrent_runs: 1,
         };
+        // A failed simulation is a row; an output that cannot be written
+        // ends the comparison.
+        let row = StudyRow::from_summary(&place, &run_to_summary(loaded, &run_opts)?);
         rows.push(row);
     }
     let md = markdown(&rows, &opts.command);

@@ -242,12 +242,19 @@ pub struct LoadedScenario {
     pub json: serde_json::Value,
 }
 
-/// serde's message without serde_json's trailing " at line L column C", with a hint.
-fn message_of(e: &serde_json::Error) -> String {
+/// serde's message without serde_json's trailing " at line L column C" (the
+/// position is reported separately).
+pub(crate) fn serde_message(e: &serde_json::Error) -> String {
     let mut message = e.to_string();
     if let Some(k) = message.rfind(" at line ") {
         message.truncate(k);
     }
+    message
+}
+
+/// serde's message without serde_json's trailing " at line L column C", with a hint.
+fn message_of(e: &serde_json::Error) -> String {
+    let mut message = serde_message(e);
     if message.contains("unknown field") {
         message.push_str(
             "\n  fix: remove the field or correct its spelling (unknown fields are errors)",

@@ -131,13 +131,27 @@ pub enum Scale {
 }
 
 /// One rung of a ladder: cells along x, or explicit overrides.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
+#[derive(Debug, Clone)]
 pub enum Rung {
     /// Cells along x.
     Cells(usize),
     /// Overrides (dotted path → JSON value).
     Set(BTreeMap<String, serde_json::Value>),
+}
+
+impl<'de> Deserialize<'de> for Rung {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        match serde_json::Value::deserialize(d)? {
+            serde_json::Value::Number(n) if n.as_u64().is_some() => {
+                Ok(Rung::Cells(n.as_u64().unwrap_or(0) as usize))
+            }
+            serde_json::Value::Object(m) => Ok(Rung::Set(m.into_iter().collect())),
+            other => Err(D::Error::custom(format!(
+                "a rung is a number of cells along x (a positive integer) or an object of overrides such as {{\"grid.nx\": 64}}, not {other}"
+            ))),
+        }
+    }
 }
 
 /// How to run a study.
@@ -158,7 +172,7 @@ pub struct StudyOptions {
 }
 
 /// One run of a study: everything measured.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize, PartialEq)]
 pub struct StudyRow {
     /// Case name.
     pub case: String,
@@ -174,8 +188,11 @@ pub struct StudyRow {
     pub status: String,
     /// The failure, when there was one.
     pub failure: Option<String>,
-    /// The case's error measure.
+    /// The case's error measure (the one the study names, else the
+    /// problem's `primary_error`; `None`: neither).
     pub error_measure: Option<String>,
+    /// The problem's own principal measure.
+    pub primary_error: Option<String>,
     /// Its value (absolute value; `None` if not computed).
     pub error: Option<f64>,
     /// Every finite error measure of the problem.
@@ -210,6 +227,8 @@ pub struct StudyRow {
     pub particles: usize,
     /// Worker threads.
     pub threads: usize,
+    /// Runs that were allowed to run at the same time (`--jobs`).
+    pub concurrent_runs: usize,
     /// Particle-steps per second.
     pub particle_steps_per_second: f64,
     /// Cell-steps per second.
@@ -222,26 +241,38 @@ fn finite(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
 
+/// Where a row belongs: everything about a run that is not measured.
+#[derive(Debug, Clone)]
+pub struct RowPlace {
+    /// Case name.
+    pub case: String,
+    /// Variant name.
+    pub variant: String,
+    /// Rung label.
+    pub rung: String,
+    /// Cells along x.
+    pub resolution: usize,
+    /// The run's directory.
+    pub run_dir: String,
+    /// The error measure the study names (`None`: the problem's primary).
+    pub error: Option<String>,
+    /// Runs allowed at the same time.
+    pub concurrent_runs: usize,
+}
+
 impl StudyRow {
-    fn new(plan: &Plan, s: &Summary) -> StudyRow {
-        let measure = plan
-            .error
-            .clone()
-            .or_else(|| s.primary_error.clone())
-            .or_else(|| s.errors.keys().next().cloned());
-        StudyRow {
-            case: plan.case.clone(),
-            variant: plan.variant.clone(),
-            rung: plan.rung.clone(),
-            resolution: plan.resolution,
+    /// The row of a run (completed or failed) from its summary. A failed
+    /// run's conservation errors and error measure describe a broken state:
+    /// they are left out (`None`).
+    pub fn from_summary(place: &RowPlace, s: &Summary) -> StudyRow {
+        let ok = s.status == "completed";
+        let mut row = StudyRow {
             cells: s.cells,
             status: s.status.clone(),
             failure: s.failure.clone(),
-            error: measure
-                .as_ref()
-                .and_then(|m| s.errors.get(m))
-                .and_then(|v| finite(v.abs())),
-            error_measure: measure,
+            error: None,
+            error_measure: None,
+            primary_error: s.primary_error.clone(),
             errors: s
                 .errors
                 .iter()
@@ -254,9 +285,9 @@ impl StudyRow {
                 .filter(|(_, v)| !v.is_finite())
                 .map(|(k, _)| k.clone())
                 .collect(),
-            mass_rel: finite(s.conservation.mass_rel),
-            energy_rel: finite(s.conservation.energy_rel),
-            momentum_abs: finite(s.conservation.momentum_abs),
+            mass_rel: finite(s.conservation.mass_rel).filter(|_| ok),
+            energy_rel: finite(s.conservation.energy_rel).filter(|_| ok),
+            momentum_abs: finite(s.conservation.momentum_abs).filter(|_| ok),
             div_b_max_rel: s.magnetic.as_ref().and_then(|m| finite(m.div_b_max_rel)),
             div_b_l2_rel: s.magnetic.as_ref().and_then(|m| finite(m.div_b_l2_rel)),
             magnetic_energy_ratio: s
@@ -273,8 +304,43 @@ impl StudyRow {
             threads: s.threads,
             particle_steps_per_second: s.particle_steps_per_second,
             cell_steps_per_second: s.cell_steps_per_second,
-            run_dir: plan.run_dir.clone(),
+            ..StudyRow::default()
+        };
+        row.place(place);
+        row
+    }
+
+    /// The row of a run that ended without a summary (a panic inside it).
+    fn without_summary(place: &RowPlace, failure: String) -> StudyRow {
+        let mut row = StudyRow {
+            status: "failed".into(),
+            failure: Some(failure),
+            ..StudyRow::default()
+        };
+        row.place(place);
+        row
+    }
+
+    /// Puts the row in its place (also a reused one: names and the
+    /// measure follow the study as it is now, the measurements stay).
+    fn place(&mut self, place: &RowPlace) {
+        self.case = place.case.clone();
+        self.variant = place.variant.clone();
+        self.rung = place.rung.clone();
+        self.resolution = place.resolution;
+        self.run_dir = place.run_dir.clone();
+        if self.concurrent_runs == 0 {
+            self.concurrent_runs = place.concurrent_runs;
         }
+        self.error_measure = place.error.clone().or_else(|| self.primary_error.clone());
+        self.error = if self.status == "completed" {
+            self.error_measure
+                .as_ref()
+                .and_then(|m| self.errors.get(m))
+                .and_then(|v| finite(v.abs()))
+        } else {
+            None
+        };
     }
 }
 
@@ -295,10 +361,26 @@ struct Plan {
     particles: usize,
 }
 
+impl Plan {
+    fn place(&self, concurrent_runs: usize) -> RowPlace {
+        RowPlace {
+            case: self.case.clone(),
+            variant: self.variant.clone(),
+            rung: self.rung.clone(),
+            resolution: self.resolution,
+            run_dir: self.run_dir.clone(),
+            error: self.error.clone(),
+            concurrent_runs,
+        }
+    }
+}
+
 /// What a run leaves for resumption.
 #[derive(Debug, Serialize, Deserialize)]
 struct Kept {
     fingerprint: String,
+    /// The executable that made it (see [`build_id`]).
+    build: String,
     row: StudyRow,
 }
 
@@ -344,6 +426,24 @@ pub struct StudyOutcome {
     pub reused: usize,
     /// Runs made now.
     pub ran: usize,
+}
+
+/// The identity of the running code: a hash of the executable file, so
+/// that any change to the code (a plugin's default, a stored reference, a
+/// fix) makes a study rerun its runs rather than reuse stale ones, while a
+/// rebuild of the same code does not. Computed once per process.
+fn build_id() -> String {
+    static ID: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    ID.get_or_init(|| {
+        let exe = std::env::current_exe().and_then(std::fs::read);
+        match exe {
+            Ok(bytes) => format!("{:016x}", fnv1a(&bytes)),
+            // Without the executable, nothing can be vouched for: a unique
+            // id, so nothing is reused.
+            Err(_) => format!("unknown-{}", std::process::id()),
+        }
+    })
+    .clone()
 }
 
 /// FNV-1a, 64 bit: a stable fingerprint (not a cryptographic one).
@@ -392,10 +492,7 @@ impl StudySpec {
                 line: e.line(),
                 column: e.column(),
                 message: {
-                    let mut m = e.to_string();
-                    if let Some(k) = m.rfind(" at line ") {
-                        m.truncate(k);
-                    }
+                    let m = crate::scenario::serde_message(&e);
                     format!("{m}\n  fix: a study has `name`, `variants` [{{name, set}}] and `cases` [{{scenario, ladders, ...}}]; see docs/studies.md")
                 },
             })?;
@@ -614,10 +711,18 @@ impl StudySpec {
                 }
             }
         }
-        let mut dirs: Vec<&str> = plans.iter().map(|p| p.run_dir.as_str()).collect();
-        dirs.sort();
-        if let Some(w) = dirs.windows(2).find(|w| w[0] == w[1]) {
-            bail!("two runs of the study would share the directory {}\n  fix: give cases, variants and rungs names that differ in letters or digits", w[0]);
+        for (k, a) in plans.iter().enumerate() {
+            if let Some(b) = plans[..k].iter().find(|b| b.run_dir == a.run_dir) {
+                bail!(
+                    "two runs of the study would share the directory {}: `{} / {} / {}` and `{} / {} / {}`\n  fix: {}",
+                    a.run_dir, b.case, b.variant, b.rung, a.case, a.variant, a.rung,
+                    if a.case == b.case && a.variant == b.variant {
+                        "list each rung of a ladder once"
+                    } else {
+                        "give cases and variants names that differ in ASCII letters or digits (others become `_` in directory names)"
+                    }
+                );
+            }
         }
         Ok((plans, infos))
     }
@@ -672,22 +777,27 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
     }
     let (plans, cases) = spec.plans(study_path, &opts.ladder)?;
     crate::run::prepare_output_dir(&opts.out_dir)?;
-    let threads = opts.threads.unwrap_or_else(|| {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        (cores / opts.jobs).max(1)
-    });
-
-    // Reuse what an earlier invocation finished.
+    // Reuse what an earlier invocation of the same build finished.
+    let build = build_id();
     let mut rows: Vec<Option<StudyRow>> = plans
         .iter()
         .map(|p| {
             read_kept(&opts.out_dir.join(&p.run_dir).join("result.json"))
-                .filter(|k| k.fingerprint == p.fingerprint)
-                .map(|k| k.row)
+                .filter(|k| k.fingerprint == p.fingerprint && k.build == build)
+                .map(|k| {
+                    let mut row = k.row;
+                    row.place(&p.place(opts.jobs));
+                    row
+                })
         })
         .collect();
     let reused = rows.iter().filter(|r| r.is_some()).count();
     let todo: Vec<usize> = (0..plans.len()).filter(|&k| rows[k].is_none()).collect();
+    let workers = opts.jobs.min(todo.len()).max(1);
+    let threads = opts.threads.unwrap_or_else(|| {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        (cores / workers).max(1)
+    });
     let total_weight: u64 = plans.iter().map(|p| p.weight).sum();
     let done_weight: u64 = plans
         .iter()
@@ -730,7 +840,7 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
     let fatal: Mutex<Option<anyhow::Error>> = Mutex::new(None);
     let ran = AtomicUsize::new(0);
     std::thread::scope(|scope| {
-        for _ in 0..opts.jobs.min(todo.len().max(1)) {
+        for _ in 0..workers {
             scope.spawn(|| loop {
                 if fatal.lock().map_or(true, |f| f.is_some()) {
                     return;
@@ -747,9 +857,26 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
                     progress: false,
                     snapshots: false,
                 };
-                let row = match run_to_summary(&plan.loaded, &run_opts) {
-                    Ok(s) => StudyRow::new(plan, &s),
-                    Err(e) => {
+                let place = plan.place(workers);
+                // A panic inside one run (a bug) is that run's failure, not
+                // the end of the study.
+                let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    run_to_summary(&plan.loaded, &run_opts)
+                }));
+                let row = match outcome {
+                    Ok(Ok(s)) => StudyRow::from_summary(&place, &s),
+                    Err(panic) => {
+                        let what = panic
+                            .downcast_ref::<String>()
+                            .cloned()
+                            .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                            .unwrap_or_else(|| "unknown panic".into());
+                        StudyRow::without_summary(
+                            &place,
+                            format!("the run panicked (a bug in flipmhd or a plugin): {what}"),
+                        )
+                    }
+                    Ok(Err(e)) => {
                         if let Ok(mut f) = fatal.lock() {
                             f.get_or_insert(anyhow!(
                                 "{} / {} / {}: {e}",
@@ -763,6 +890,7 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
                 };
                 let kept = Kept {
                     fingerprint: plan.fingerprint.clone(),
+                    build: build.clone(),
                     row: row.clone(),
                 };
                 let path = dir.join("result.json");
@@ -887,7 +1015,7 @@ fn auto_targets(lo: f64, hi: f64, n: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The rows of one case and variant that completed with an error, in ladder order.
+/// The rows of one case and variant, in ladder order.
 fn ladder_points<'a>(rows: &'a [StudyRow], case: &str, variant: &str) -> Vec<&'a StudyRow> {
     rows.iter()
         .filter(|r| r.case == case && r.variant == variant)
@@ -897,12 +1025,17 @@ fn ladder_points<'a>(rows: &'a [StudyRow], case: &str, variant: &str) -> Vec<&'a
 /// A ladder's completed points: (cells along x, wall seconds, error).
 type Points = Vec<(usize, f64, f64)>;
 
+/// The completed rows with a positive error, by increasing resolution
+/// (whatever the order of the ladder).
 fn completed(rs: &[&StudyRow]) -> Points {
-    rs.iter()
+    let mut pts: Points = rs
+        .iter()
         .filter(|r| r.status == "completed")
         .filter_map(|r| r.error.map(|e| (r.resolution, r.wall_seconds, e)))
         .filter(|(_, _, e)| *e > 0.0)
-        .collect()
+        .collect();
+    pts.sort_by_key(|q| q.0);
+    pts
 }
 
 /// The fitted convergence of one case and variant.
@@ -993,7 +1126,7 @@ pub fn results_csv(rows: &[StudyRow]) -> String {
     for k in &keys {
         s.push_str(&format!(",{k}"));
     }
-    s.push_str(",mass_rel,energy_rel,momentum_abs,div_b_max_rel,div_b_l2_rel,magnetic_energy_ratio,floors_used,limiters_used,steps,time,wall_seconds,step_seconds,particles,threads,particle_steps_per_second,cell_steps_per_second,failure\n");
+    s.push_str(",mass_rel,energy_rel,momentum_abs,div_b_max_rel,div_b_l2_rel,magnetic_energy_ratio,floors_used,limiters_used,steps,time,wall_seconds,step_seconds,particles,threads,concurrent_runs,particle_steps_per_second,cell_steps_per_second,failure\n");
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:e}"));
     let quote = |t: &str| format!("\"{}\"", t.replace('"', "'").replace('\n', " "));
     for r in rows {
@@ -1012,7 +1145,7 @@ pub fn results_csv(rows: &[StudyRow]) -> String {
             s.push_str(&format!(",{}", opt(r.errors.get(k).copied())));
         }
         s.push_str(&format!(
-            ",{},{},{},{},{},{},{},{},{},{:e},{:e},{:e},{},{},{:e},{:e},{}\n",
+            ",{},{},{},{},{},{},{},{},{},{:e},{:e},{:e},{},{},{},{:e},{:e},{}\n",
             opt(r.mass_rel),
             opt(r.energy_rel),
             opt(r.momentum_abs),
@@ -1027,6 +1160,7 @@ pub fn results_csv(rows: &[StudyRow]) -> String {
             r.step_seconds,
             r.particles,
             r.threads,
+            r.concurrent_runs,
             r.particle_steps_per_second,
             r.cell_steps_per_second,
             r.failure.as_deref().map(quote).unwrap_or_default()
@@ -1039,82 +1173,91 @@ fn plot_name(case: &str, what: &str) -> String {
     format!("{}_{what}.png", slug(case))
 }
 
+/// One line of a case's plots and tables: a variant's completed points or
+/// a peer's figures, by increasing resolution.
+#[derive(Debug, Clone)]
+struct Line {
+    name: String,
+    points: Points,
+    peer: bool,
+}
+
 /// Each variant's completed points, then each peer's (named `<peer>
 /// (peer)`; wall seconds NaN where the peer gives none).
-fn case_lines(results: &StudyResults, case: &str) -> Vec<(String, Points)> {
-    let mut out: Vec<(String, Points)> = variants_in(&results.rows, case)
+fn case_lines(results: &StudyResults, case: &str) -> Vec<Line> {
+    let mut out: Vec<Line> = variants_in(&results.rows, case)
         .into_iter()
-        .map(|v| {
-            let pts = completed(&ladder_points(&results.rows, case, &v));
-            (v, pts)
+        .map(|v| Line {
+            points: completed(&ladder_points(&results.rows, case, &v)),
+            name: v,
+            peer: false,
         })
         .collect();
     if let Some(info) = results.cases.iter().find(|c| c.name == case) {
         for p in &info.peers {
-            let pts = p
+            let mut points: Points = p
                 .resolution
                 .iter()
                 .zip(&p.error)
                 .enumerate()
                 .map(|(k, (&n, &e))| (n, p.wall_seconds.get(k).copied().unwrap_or(f64::NAN), e))
                 .collect();
-            out.push((format!("{} (peer)", p.name), pts));
+            points.sort_by_key(|q| q.0);
+            out.push(Line {
+                name: format!("{} (peer)", p.name),
+                points,
+                peer: true,
+            });
         }
     }
     out
 }
 
-fn write_plots(results: &StudyResults, case: &str, dir: &Path) -> anyhow::Result<Vec<String>> {
-    let rows = &results.rows;
-    let variants = variants_in(rows, case);
-    let measure = rows
-        .iter()
-        .find(|r| r.case == case && r.error_measure.is_some())
-        .and_then(|r| r.error_measure.clone())
-        .unwrap_or_else(|| "error".into());
-    if variants
-        .iter()
-        .all(|v| completed(&ladder_points(rows, case, v)).is_empty())
-    {
+/// The case's two plots as (file name, PNG bytes); none when no variant
+/// has a completed run with a positive error.
+fn case_plots(results: &StudyResults, case: &str) -> anyhow::Result<Vec<(String, Vec<u8>)>> {
+    let lines: Vec<Line> = case_lines(results, case)
+        .into_iter()
+        .filter(|l| !l.points.is_empty())
+        .collect();
+    if lines.iter().all(|l| l.peer) {
         return Ok(Vec::new());
     }
-    let all: Vec<(String, Points)> = case_lines(results, case)
-        .into_iter()
-        .filter(|(_, p)| !p.is_empty())
-        .collect();
-    // Against wall time: only lines whose every wall time is known.
-    let data: Vec<(String, Points)> = all
-        .iter()
-        .filter(|(_, p)| p.iter().all(|q| q.1.is_finite()))
-        .cloned()
-        .collect();
-    let cols: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)> = data
-        .iter()
-        .map(|(_, p)| {
-            (
-                p.iter().map(|q| q.0 as f64).collect(),
-                p.iter().map(|q| q.1).collect(),
-                p.iter().map(|q| q.2).collect(),
-            )
-        })
-        .collect();
-    let mut written = Vec::new();
+    let measure = case_measure(&results.rows, case).unwrap_or_else(|| "error".into());
+    let column = |l: &Line, k: usize| -> Vec<f64> {
+        l.points
+            .iter()
+            .map(|q| match k {
+                0 => q.0 as f64,
+                1 => q.1,
+                _ => q.2,
+            })
+            .collect()
+    };
+    let mut out = Vec::new();
 
-    // Error against wall seconds, points labelled by resolution.
-    let series: Vec<Series> = data
+    // Error against wall seconds, points labelled by resolution; only lines
+    // whose every wall time is known.
+    let timed: Vec<&Line> = lines
+        .iter()
+        .filter(|l| l.points.iter().all(|q| q.1.is_finite()))
+        .collect();
+    let cols: Vec<(Vec<f64>, Vec<f64>)> =
+        timed.iter().map(|l| (column(l, 1), column(l, 2))).collect();
+    let series: Vec<Series> = timed
         .iter()
         .zip(&cols)
-        .map(|((name, _), (_, t, e))| Series {
-            name,
+        .map(|(l, (t, e))| Series {
+            name: &l.name,
             x: t,
             y: e,
             style: SeriesStyle::LinePoints,
         })
         .collect();
-    let labels: Vec<PointLabel> = data
+    let labels: Vec<PointLabel> = timed
         .iter()
-        .flat_map(|(_, p)| {
-            p.iter().map(|&(n, t, e)| PointLabel {
+        .flat_map(|l| {
+            l.points.iter().map(|&(n, t, e)| PointLabel {
                 x: t,
                 y: e,
                 text: n.to_string(),
@@ -1130,45 +1273,37 @@ fn write_plots(results: &StudyResults, case: &str, dir: &Path) -> anyhow::Result
         true,
         &labels,
     )?;
-    let name = plot_name(case, "error_vs_wall");
-    write_atomic(&dir.join(&name), &png)?;
-    written.push(name);
+    out.push((plot_name(case, "error_vs_wall"), png));
 
-    // Error against resolution, with reference slopes 1 and 2 through the
-    // geometric mean of the coarsest errors.
-    let cols: Vec<(Vec<f64>, Vec<f64>)> = all
-        .iter()
-        .map(|(_, p)| {
-            (
-                p.iter().map(|q| q.0 as f64).collect(),
-                p.iter().map(|q| q.2).collect(),
-            )
-        })
-        .collect();
-    let (nmin, nmax) = cols
-        .iter()
-        .flat_map(|c| c.0.iter().copied())
-        .fold((f64::INFINITY, 0.0f64), |(a, b), n| (a.min(n), b.max(n)));
-    let coarse: Vec<f64> = all
-        .iter()
-        .filter(|(name, _)| !name.ends_with(" (peer)"))
-        .filter_map(|(_, p)| p.iter().find(|q| q.0 as f64 == nmin).map(|q| q.2))
-        .collect();
+    // Error against resolution, with reference slopes N^-1 and N^-2 through
+    // the geometric mean of the variants' errors at their coarsest common
+    // resolution.
+    let cols: Vec<(Vec<f64>, Vec<f64>)> =
+        lines.iter().map(|l| (column(l, 0), column(l, 2))).collect();
+    let ours = || {
+        lines
+            .iter()
+            .filter(|l| !l.peer)
+            .flat_map(|l| l.points.iter())
+    };
+    let nmin = ours().map(|q| q.0).min().unwrap_or(0) as f64;
+    let nmax = ours().map(|q| q.0).max().unwrap_or(0) as f64;
+    let coarse: Vec<f64> = ours().filter(|q| q.0 as f64 == nmin).map(|q| q.2).collect();
     let anchor = (coarse.iter().map(|e| e.ln()).sum::<f64>() / coarse.len().max(1) as f64).exp();
     let ref_x = vec![nmin, nmax];
     let ref1 = vec![anchor, anchor * nmin / nmax];
     let ref2 = vec![anchor, anchor * (nmin / nmax).powi(2)];
-    let mut series: Vec<Series> = all
+    let mut series: Vec<Series> = lines
         .iter()
         .zip(&cols)
-        .map(|((name, _), (n, e))| Series {
-            name,
+        .map(|(l, (n, e))| Series {
+            name: &l.name,
             x: n,
             y: e,
             style: SeriesStyle::LinePoints,
         })
         .collect();
-    if nmax > nmin && anchor.is_finite() && anchor > 0.0 {
+    if nmax > nmin && !coarse.is_empty() && anchor.is_finite() && anchor > 0.0 {
         series.push(Series {
             name: "N^-1 (reference)",
             x: &ref_x,
@@ -1191,10 +1326,15 @@ fn write_plots(results: &StudyResults, case: &str, dir: &Path) -> anyhow::Result
         true,
         &[],
     )?;
-    let name = plot_name(case, "error_vs_resolution");
-    write_atomic(&dir.join(&name), &png)?;
-    written.push(name);
-    Ok(written)
+    out.push((plot_name(case, "error_vs_resolution"), png));
+    Ok(out)
+}
+
+/// The error measure of a case (the first row's that has one).
+fn case_measure(rows: &[StudyRow], case: &str) -> Option<String> {
+    rows.iter()
+        .filter(|r| r.case == case)
+        .find_map(|r| r.error_measure.clone())
 }
 
 /// `report.md`.
@@ -1210,12 +1350,14 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
     }
     let failed = rows.iter().filter(|r| r.status != "completed").count();
     let wall: f64 = rows.iter().map(|r| r.wall_seconds).sum();
-    let threads: Vec<usize> = {
-        let mut t: Vec<usize> = rows.iter().map(|r| r.threads).collect();
+    let distinct = |f: fn(&StudyRow) -> usize| {
+        let mut t: Vec<usize> = rows.iter().filter(|r| r.steps > 0).map(f).collect();
         t.sort();
         t.dedup();
         t
     };
+    let threads = distinct(|r| r.threads);
+    let jobs = distinct(|r| r.concurrent_runs);
     s.push_str(&format!(
         "Ladder `{}`, {} runs ({} failed), {:.0} s of run wall time in all, {} worker thread(s) per run, flipmhd {}. \
          Wall seconds are whole runs (set-up and diagnostics included, no snapshot files). \
@@ -1227,13 +1369,17 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
         threads.iter().map(|t| t.to_string()).collect::<Vec<_>>().join("/"),
         results.version
     ));
+    if threads.len() > 1 || jobs.iter().any(|&j| j > 1) {
+        s.push_str(&format!(
+            "**Warning:** the runs were made with {} worker thread(s) and {} run(s) at a time: their wall times do not compare one to one.\n\n",
+            threads.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(" or "),
+            jobs.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(" or ")
+        ));
+    }
     for case in cases_in(rows) {
         let variants = variants_in(rows, &case);
         let case_rows: Vec<&StudyRow> = rows.iter().filter(|r| r.case == case).collect();
-        let measure = case_rows
-            .iter()
-            .find_map(|r| r.error_measure.clone())
-            .unwrap_or_else(|| "(none)".into());
+        let measure = case_measure(rows, &case).unwrap_or_else(|| "(none)".into());
         let scenario = results
             .cases
             .iter()
@@ -1247,10 +1393,20 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
                 scenario
             }
         ));
-        let plotted = variants
+        let mut measures: Vec<&str> = case_rows
             .iter()
-            .any(|v| !completed(&ladder_points(rows, &case, v)).is_empty());
-        if plotted {
+            .filter_map(|r| r.error_measure.as_deref())
+            .collect();
+        measures.sort();
+        measures.dedup();
+        if measures.len() > 1 {
+            s.push_str(&format!(
+                "**Warning:** the runs of this case report different principal measures ({}): the fits and targets mix them. Name one with the case's `error`.\n\n",
+                measures.join(", ")
+            ));
+        }
+        let lines = case_lines(results, &case);
+        if lines.iter().any(|l| !l.peer && !l.points.is_empty()) {
             s.push_str(&format!(
                 "![error against wall time]({})\n![error against resolution]({})\n\n",
                 plot_name(&case, "error_vs_wall"),
@@ -1262,13 +1418,16 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
 
         // Fitted orders.
         s.push_str("### Convergence\n\n| variant | order in resolution (fit) | between rungs | error ∝ wall^s, s = | finest error | its wall s | failed rungs |\n|---|---|---|---|---|---|---|\n");
-        let lines = case_lines(results, &case);
-        for (v, pts) in &lines {
-            let lp = ladder_points(rows, &case, v);
+        for Line {
+            name: v,
+            points: pts,
+            ..
+        } in &lines
+        {
             let c = fit_points(pts);
             let last = pts.last();
-            let fails: Vec<&str> = lp
-                .iter()
+            let fails: Vec<&str> = ladder_points(rows, &case, v)
+                .into_iter()
                 .filter(|r| r.status != "completed")
                 .map(|r| r.rung.as_str())
                 .collect();
@@ -1324,7 +1483,12 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
             for t in &targets {
                 let mut times: Vec<(String, f64, bool)> = Vec::new();
                 let mut missed = Vec::new();
-                for (v, pts) in &lines {
+                for Line {
+                    name: v,
+                    points: pts,
+                    ..
+                } in &lines
+                {
                     if pts.iter().any(|q| !q.1.is_finite()) {
                         continue;
                     }
@@ -1354,7 +1518,7 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
                     .collect::<Vec<_>>()
                     .join("; ");
                 s.push_str(&format!(
-                    "| {t:.0e} | {v1} | {w1} | {v2} | {w2} | {ratio} | {every} | {} |\n",
+                    "| {t:e} | {v1} | {w1} | {v2} | {w2} | {ratio} | {every} | {} |\n",
                     if missed.is_empty() {
                         "–".into()
                     } else {
@@ -1381,7 +1545,8 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
                 s.push_str("---|");
             }
             s.push('\n');
-            for r in ladder_points(rows, &case, v) {
+            let ladder = ladder_points(rows, &case, v);
+            for r in &ladder {
                 s.push_str(&format!("| {} | {} | ", r.rung, r.status));
                 for k in &keys {
                     let cell = match r.errors.get(k) {
@@ -1403,17 +1568,11 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
                     r.particle_steps_per_second
                 ));
             }
-            let fails: Vec<&StudyRow> = ladder_points(rows, &case, v)
-                .into_iter()
-                .filter(|r| r.failure.is_some())
-                .collect();
-            for r in fails {
-                let first = r
-                    .failure
-                    .as_deref()
-                    .and_then(|f| f.lines().next())
-                    .unwrap_or("");
-                s.push_str(&format!("\n{}: {first}\n", r.rung));
+            for r in &ladder {
+                if let Some(f) = &r.failure {
+                    let first = f.lines().next().unwrap_or("");
+                    s.push_str(&format!("\n{}: {first}\n", r.rung));
+                }
             }
             s.push('\n');
         }
@@ -1422,18 +1581,30 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
 }
 
 fn write_outputs(spec: &StudySpec, results: &StudyResults, dir: &Path) -> anyhow::Result<()> {
-    write_atomic(
-        &dir.join("results.json"),
-        serde_json::to_string_pretty(results)?.as_bytes(),
-    )?;
+    // Everything is made before anything is written, so that a failure
+    // leaves the previous set of files whole.
+    let mut plots = Vec::new();
+    for case in cases_in(&results.rows) {
+        plots.extend(case_plots(results, &case).with_context(|| format!("plots of case {case}"))?);
+        // A case with nothing to plot now keeps no plots of an earlier run.
+        for what in ["error_vs_wall", "error_vs_resolution"] {
+            let name = plot_name(&case, what);
+            if !plots.iter().any(|(n, _)| *n == name) {
+                let _ = std::fs::remove_file(dir.join(name));
+            }
+        }
+    }
+    let report = report(spec, results);
+    let json = serde_json::to_string_pretty(results)?;
+    write_atomic(&dir.join("results.json"), json.as_bytes())?;
     write_atomic(
         &dir.join("results.csv"),
         results_csv(&results.rows).as_bytes(),
     )?;
-    for case in cases_in(&results.rows) {
-        write_plots(results, &case, dir).with_context(|| format!("plots of case {case}"))?;
+    for (name, png) in &plots {
+        write_atomic(&dir.join(name), png)?;
     }
-    write_atomic(&dir.join("report.md"), report(spec, results).as_bytes())?;
+    write_atomic(&dir.join("report.md"), report.as_bytes())?;
     Ok(())
 }
 

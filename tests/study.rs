@@ -69,6 +69,7 @@ fn physics(rows: &[StudyRow]) -> Vec<StudyRow> {
             particle_steps_per_second: 0.0,
             cell_steps_per_second: 0.0,
             threads: 0,
+            concurrent_runs: 0,
             ..r.clone()
         })
         .collect()
@@ -141,9 +142,10 @@ fn tiny_study_writes_its_files_fits_the_order_and_resumes() {
         .and_then(|s| s.rsplit(", ").next())
         .and_then(|s| s.trim().parse().ok())
         .unwrap_or_else(|| panic!("no reuse count in {stdout}"));
-    assert!(
-        (1..4).contains(&reused),
-        "should reuse the finished run(s) and rerun the rest: {stdout}"
+    // One run at a time: exactly the first one had finished.
+    assert_eq!(
+        reused, 1,
+        "should reuse the finished run and rerun the rest: {stdout}"
     );
     assert_eq!(
         fs::read(&first).unwrap(),
@@ -233,6 +235,69 @@ fn changed_scenarios_are_rerun_and_unchanged_ones_reused() {
     assert_eq!(physics(&c.results.rows), physics(&d.results.rows));
 }
 
+/// Rungs may be listed in any order (fits and "finest" follow the
+/// resolution); renaming the measure or a variant reuses the runs and the
+/// rows follow the study as it is now.
+#[test]
+fn ladder_order_and_renames() {
+    let tmp = TempDir::new().unwrap();
+    let out = tmp.path().join("out");
+    let file = wave_study(tmp.path(), &[32, 16], "");
+    let a = study(&file, &options(&out)).unwrap();
+    let mg: Vec<&StudyRow> = a
+        .results
+        .rows
+        .iter()
+        .filter(|r| r.variant == "moving grid")
+        .collect();
+    assert_eq!(mg[0].resolution, 32, "rows keep the ladder's order");
+    // Error 3.2e-6 at 16x8 and 1.0e-6 at 32x16 (order 1.65): a positive
+    // order, which a fit in ladder order would have made negative.
+    let c = flipmhd::study::convergence(&mg);
+    assert!(c.order.is_some_and(|o| o > 1.0), "{c:?}");
+    let report = fs::read_to_string(out.join("report.md")).unwrap();
+    let finest = format!("{:.3e}", mg[0].error.unwrap());
+    assert!(
+        report
+            .lines()
+            .any(|l| l.starts_with("| moving grid |") && l.contains(&finest)),
+        "finest error is the 32x16 one ({finest}):\n{report}"
+    );
+    // Name another measure: the runs are reused, the rows say the new one.
+    let file = wave_study(tmp.path(), &[32, 16], r#", "error": "rms_l1_rel""#);
+    let b = study(&file, &options(&out)).unwrap();
+    assert_eq!((b.ran, b.reused), (0, 4));
+    for r in &b.results.rows {
+        assert_eq!(r.error_measure.as_deref(), Some("rms_l1_rel"));
+        assert_eq!(r.error, Some(r.errors["rms_l1_rel"].abs()));
+    }
+}
+
+/// A study whose every run fails completes: each run is a `failed` row
+/// (no error, no conservation figures), and the report says there is
+/// nothing to fit.
+#[test]
+fn failing_runs_are_rows_not_the_end() {
+    let tmp = TempDir::new().unwrap();
+    let out = tmp.path().join("out");
+    let file = wave_study(tmp.path(), &[8, 16], r#", "set": {"time.max_steps": 3}"#);
+    let o = study(&file, &options(&out)).expect("the study completes");
+    assert_eq!(o.results.rows.len(), 4);
+    for r in &o.results.rows {
+        assert_eq!(r.status, "failed");
+        assert!(
+            r.failure
+                .as_deref()
+                .is_some_and(|f| f.contains("max_steps")),
+            "{r:?}"
+        );
+        assert!(r.error.is_none() && r.energy_rel.is_none(), "{r:?}");
+    }
+    let report = fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("nothing to plot or fit"), "{report}");
+    assert!(!out.join("linear_wave_error_vs_wall.png").exists());
+}
+
 /// Bad study files are refused with the problem named, before anything is
 /// written.
 #[test]
@@ -278,6 +343,20 @@ fn bad_studies_are_refused_before_any_run() {
                 r#"{{"name": "s", "variants": [{v}], "cases": [{{"scenario": {wave:?}, "ladders": {{"default": [0]}}}}]}}"#
             ),
             "rung of 0 cells",
+        ),
+        (
+            "fractional rung",
+            format!(
+                r#"{{"name": "s", "variants": [{v}], "cases": [{{"scenario": {wave:?}, "ladders": {{"default": [8.5]}}}}]}}"#
+            ),
+            "a rung is a number of cells along x",
+        ),
+        (
+            "repeated rung",
+            format!(
+                r#"{{"name": "s", "variants": [{v}], "cases": [{{"scenario": {wave:?}, "ladders": {{"default": [8, 8]}}}}]}}"#
+            ),
+            "list each rung of a ladder once",
         ),
         (
             "unknown case variant",
