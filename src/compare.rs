@@ -11,9 +11,9 @@
 
 use crate::error::ScenarioError;
 use crate::output::atomic::write_atomic;
-use crate::run::{run_to_summary, RunOptions};
+use crate::run::{claim_output_dir, run_to_summary, RunOptions};
 use crate::scenario::Scenario;
-use crate::study::{RowPlace, StudyRow};
+use crate::study::{slug, RowPlace, StudyRow};
 use std::path::{Path, PathBuf};
 
 /// One `--vary key=v1,v2,…`.
@@ -89,6 +89,8 @@ pub struct CompareOptions {
     pub sets: Vec<String>,
     /// The command line, written above the tables.
     pub command: String,
+    /// Replace the runs of an earlier comparison in `out_dir`.
+    pub overwrite: bool,
 }
 
 /// Runs every combination and writes `comparison.md`, `.csv`, `.json` in `out_dir`.
@@ -128,27 +130,22 @@ pub fn compare(
             .map_err(|e| anyhow::anyhow!("variant {}: {e}", label.join(", ")))?;
         plans.push((label.join(", "), loaded));
     }
+    // An earlier comparison's runs are refused before any run starts.
+    if !opts.overwrite {
+        for (label, _) in &plans {
+            claim_output_dir(&opts.out_dir.join(slug(label)), false)?;
+        }
+    }
     std::fs::create_dir_all(&opts.out_dir)
         .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", opts.out_dir.display()))?;
     let mut rows = Vec::new();
     for (label, loaded) in &plans {
-        let dir: String = label
-            .chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '.' || c == '-' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect();
         let run_opts = RunOptions {
-            out_dir: opts
-                .out_dir
-                .join(if dir.is_empty() { "base".into() } else { dir }),
+            out_dir: opts.out_dir.join(slug(label)),
             threads: opts.threads,
             progress: false,
             snapshots: false,
+            overwrite: opts.overwrite,
         };
         eprintln!("running {}", if label.is_empty() { "base" } else { label });
         let place = RowPlace {

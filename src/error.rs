@@ -91,6 +91,14 @@ pub enum OutputError {
         /// The cause.
         cause: std::io::Error,
     },
+    /// The output directory already holds a run.
+    #[error("`{dir}` already holds a run ({what})\n  fix: pass --overwrite to replace it, or choose another directory with --out DIR")]
+    Occupied {
+        /// The directory.
+        dir: String,
+        /// What was found there.
+        what: String,
+    },
     /// A picture or VTK file could not be produced.
     #[error("cannot produce `{path}`: {reason}")]
     Format {

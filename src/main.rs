@@ -37,6 +37,9 @@ enum Command {
         /// Write only summary.json and history.csv (no VTK or PNG snapshots).
         #[arg(long)]
         no_snapshots: bool,
+        /// Replace a run already in the output directory.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Validate a scenario (and build its plugins) without running it.
     Check {
@@ -65,6 +68,9 @@ enum Command {
         /// Worker threads per run (default: one per core).
         #[arg(long)]
         threads: Option<usize>,
+        /// Replace the runs of an earlier comparison in the output directory.
+        #[arg(long)]
+        overwrite: bool,
     },
     /// Run a study (variants × cases × a resolution ladder) and write
     /// results.csv, results.json, report.md and error plots; resumes from
@@ -130,6 +136,7 @@ fn real_main() -> anyhow::Result<()> {
             threads,
             set,
             no_snapshots,
+            overwrite,
         } => {
             if threads == Some(0) {
                 anyhow::bail!("--threads 0: give at least one thread");
@@ -141,6 +148,7 @@ fn real_main() -> anyhow::Result<()> {
             }
             opts.threads = threads;
             opts.snapshots = !no_snapshots;
+            opts.overwrite = overwrite;
             let summary = run(&loaded, &opts)
                 .with_context(|| format!("run of {} failed", scenario.display()))?;
             println!(
@@ -169,6 +177,7 @@ fn real_main() -> anyhow::Result<()> {
             set,
             out,
             threads,
+            overwrite,
         } => {
             if threads == Some(0) {
                 anyhow::bail!("--threads 0: give at least one thread");
@@ -187,6 +196,7 @@ fn real_main() -> anyhow::Result<()> {
                 threads,
                 sets: set,
                 command: command.clone(),
+                overwrite,
             };
             let rows = flipmhd::compare::compare(&scenario, &vary, &opts)?;
             print!("{}", flipmhd::compare::markdown(&rows, &command));

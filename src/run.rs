@@ -29,6 +29,9 @@ pub struct RunOptions {
     pub progress: bool,
     /// Write the snapshot files (VTK, PNG); summary and history are always written.
     pub snapshots: bool,
+    /// Replace a run already in `out_dir` (its files are removed first);
+    /// without it such a directory is refused.
+    pub overwrite: bool,
 }
 
 impl RunOptions {
@@ -39,6 +42,7 @@ impl RunOptions {
             threads: None,
             progress: true,
             snapshots: true,
+            overwrite: false,
         }
     }
 }
@@ -237,6 +241,62 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
         path: path.display().to_string(),
         cause,
     }
+}
+
+/// Whether a file name is one a run writes (summary, history, snapshot
+/// series, pictures, and their temporary files).
+fn is_run_output(name: &str) -> bool {
+    // A temporary file of `write_atomic`: `.<name>.<pid>.<counter>.tmp`.
+    let name = match name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) {
+        Some(inner) => inner.rsplitn(3, '.').nth(2).unwrap_or(inner),
+        None => name,
+    };
+    let numbered = |stem: &str, ext: &str| {
+        name.strip_suffix(ext)
+            .and_then(|s| s.rsplit_once('_'))
+            .is_some_and(|(a, n)| {
+                (stem.is_empty() || a == stem)
+                    && !a.is_empty()
+                    && n.len() == 4
+                    && n.bytes().all(|b| b.is_ascii_digit())
+            })
+    };
+    matches!(
+        name,
+        "summary.json" | "history.csv" | "fields.pvd" | "particles.pvd"
+    ) || numbered("fields", ".vti")
+        || numbered("particles", ".vtp")
+        || numbered("", ".png")
+}
+
+/// Refuses a directory that holds a run (a `summary.json`), unless
+/// `overwrite`, in which case the files a run writes are removed (nothing
+/// else in the directory is touched).
+pub fn claim_output_dir(dir: &Path, overwrite: bool) -> Result<(), OutputError> {
+    let summary = dir.join("summary.json");
+    if !summary.exists() {
+        return Ok(());
+    }
+    if !overwrite {
+        let status = std::fs::read_to_string(&summary)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| v["status"].as_str().map(String::from))
+            .unwrap_or_else(|| "unreadable".into());
+        return Err(OutputError::Occupied {
+            dir: dir.display().to_string(),
+            what: format!("summary.json with status `{status}`"),
+        });
+    }
+    let entries = std::fs::read_dir(dir).map_err(io_err(dir))?;
+    for e in entries {
+        let e = e.map_err(io_err(dir))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if e.path().is_file() && is_run_output(&name) {
+            std::fs::remove_file(e.path()).map_err(io_err(&e.path()))?;
+        }
+    }
+    Ok(())
 }
 
 /// Creates the output directory and proves it writable before any work.
@@ -445,6 +505,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     let scn = &loaded.scenario;
     let mut sim = Simulation::new(scn)?;
     prepare_output_dir(&opts.out_dir)?;
+    claim_output_dir(&opts.out_dir, opts.overwrite)?;
     // Mark the directory as holding a run in progress, so that a crash or a
     // failed write never leaves an earlier run's summary claiming completion.
     let summary_path = opts.out_dir.join("summary.json");
@@ -656,5 +717,40 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             summary_path: path.display().to_string(),
             summary: Box::new(summary),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_outputs_are_recognised_and_nothing_else() {
+        for n in [
+            "summary.json",
+            "history.csv",
+            "fields.pvd",
+            "particles.pvd",
+            "fields_0003.vti",
+            "particles_0000.vtp",
+            "density_0012.png",
+            "magnetic_pressure_0001.png",
+            ".summary.json.4242.0.tmp",
+            ".fields_0001.vti.7.3.tmp",
+        ] {
+            assert!(is_run_output(n), "{n}");
+        }
+        for n in [
+            "notes.txt",
+            "summary.json.bak",
+            "fields_12.vti",
+            "my_plot.png",
+            "_0001.png",
+            "results.csv",
+            ".hidden",
+            "report.md",
+        ] {
+            assert!(!is_run_output(n), "{n}");
+        }
     }
 }

@@ -456,8 +456,9 @@ fn fnv1a(bytes: &[u8]) -> u64 {
     h
 }
 
-/// A name safe as a directory name.
-fn slug(s: &str) -> String {
+/// A name safe as a directory name (ASCII letters, digits, `.` and `-`; the
+/// rest become `_`; empty: `base`).
+pub(crate) fn slug(s: &str) -> String {
     let out: String = s
         .chars()
         .map(|c| {
@@ -856,6 +857,8 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
                     threads: Some(threads),
                     progress: false,
                     snapshots: false,
+                    // A run the study runs (again) is the study's own.
+                    overwrite: true,
                 };
                 let place = plan.place(workers);
                 // A panic inside one run (a bug) is that run's failure, not

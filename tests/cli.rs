@@ -509,3 +509,69 @@ fn compare_refuses_a_bad_variation() {
         assert!(!out_dir.exists(), "{bad}: output written");
     }
 }
+
+/// A directory that already holds a run is refused, and nothing in it
+/// changes; with `--overwrite` the earlier run's files are replaced (no
+/// stale snapshot of the longer earlier run is left) and other files are
+/// kept.
+#[test]
+fn an_earlier_run_is_refused_unless_overwritten() {
+    let tmp = TempDir::new().unwrap();
+    let dir = tmp.path().join("sod_out");
+    let sod = sod_path();
+    let run = |every: &str, extra: &[&str]| {
+        let mut args = vec![
+            "run",
+            sod.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--set",
+            "grid.nx=32",
+            "--set",
+            "time.t_end=0.02",
+            "--set",
+        ];
+        let every = format!("output.every={every}");
+        args.push(&every);
+        args.extend_from_slice(extra);
+        flipmhd(tmp.path(), &args)
+    };
+    let vti = || {
+        names_in(&dir)
+            .into_iter()
+            .filter(|n| n.starts_with("fields_") && n.ends_with(".vti"))
+            .count()
+    };
+    assert_ok(&run("0.005", &[]), "first run");
+    assert_eq!(vti(), 5, "snapshots at t = 0, 0.005, 0.01, 0.015, 0.02");
+    fs::write(dir.join("notes.txt"), "mine").unwrap();
+    let before = fs::read(dir.join("summary.json")).unwrap();
+    let names_before = names_in(&dir);
+
+    let refused = run("0.01", &[]);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        !refused.status.success(),
+        "a second run into the same directory was accepted"
+    );
+    assert!(
+        stderr.contains("already holds a run") && stderr.contains("--overwrite"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(fs::read(dir.join("summary.json")).unwrap(), before);
+    assert_eq!(
+        names_in(&dir),
+        names_before,
+        "the refused run changed the directory"
+    );
+
+    assert_ok(&run("0.01", &["--overwrite"]), "run with --overwrite");
+    assert_eq!(
+        vti(),
+        3,
+        "only the new run's snapshots: {:?}",
+        names_in(&dir)
+    );
+    assert_eq!(fs::read_to_string(dir.join("notes.txt")).unwrap(), "mine");
+}
