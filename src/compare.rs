@@ -11,7 +11,7 @@
 
 use crate::error::ScenarioError;
 use crate::output::atomic::write_atomic;
-use crate::run::{claim_output_dir, run_to_summary, RunOptions};
+use crate::run::{check_output_dir, run_to_summary, RunOptions};
 use crate::scenario::Scenario;
 use crate::study::{slug, RowPlace, StudyRow};
 use std::path::{Path, PathBuf};
@@ -132,8 +132,16 @@ pub fn compare(
     }
     // An earlier comparison's runs are refused before any run starts.
     if !opts.overwrite {
+        let table = opts.out_dir.join("comparison.json");
+        if table.exists() {
+            anyhow::bail!(
+                "`{}` already holds a comparison ({})\n  fix: pass --overwrite to replace it, or choose another directory with --out DIR",
+                opts.out_dir.display(),
+                table.display()
+            );
+        }
         for (label, _) in &plans {
-            claim_output_dir(&opts.out_dir.join(slug(label)), false)?;
+            check_output_dir(&opts.out_dir.join(slug(label)), false)?;
         }
     }
     std::fs::create_dir_all(&opts.out_dir)

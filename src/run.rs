@@ -243,58 +243,91 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
     }
 }
 
-/// Whether a file name is one a run writes (summary, history, snapshot
-/// series, pictures, and their temporary files).
+/// The name of snapshot `k` of a series (`fields`, `particles`, or a
+/// picture field) with extension `ext`: `<stem>_NNNN.<ext>` (four digits or
+/// more).
+fn snapshot_name(stem: &str, k: usize, ext: &str) -> String {
+    format!("{stem}_{k:04}.{ext}")
+}
+
+/// Whether a file name is one a run writes: summary, history, the VTK
+/// series, the pictures of the picture fields (`<field>_NNNN.png`), and
+/// the temporary files of their atomic writes. Nothing else.
 fn is_run_output(name: &str) -> bool {
     // A temporary file of `write_atomic`: `.<name>.<pid>.<counter>.tmp`.
     let name = match name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")) {
         Some(inner) => inner.rsplitn(3, '.').nth(2).unwrap_or(inner),
         None => name,
     };
-    let numbered = |stem: &str, ext: &str| {
+    let snapshot_of = |stems: &[&str], ext: &str| {
         name.strip_suffix(ext)
             .and_then(|s| s.rsplit_once('_'))
-            .is_some_and(|(a, n)| {
-                (stem.is_empty() || a == stem)
-                    && !a.is_empty()
-                    && n.len() == 4
-                    && n.bytes().all(|b| b.is_ascii_digit())
+            .is_some_and(|(stem, n)| {
+                stems.contains(&stem) && n.len() >= 4 && n.bytes().all(|b| b.is_ascii_digit())
             })
     };
     matches!(
         name,
         "summary.json" | "history.csv" | "fields.pvd" | "particles.pvd"
-    ) || numbered("fields", ".vti")
-        || numbered("particles", ".vtp")
-        || numbered("", ".png")
+    ) || snapshot_of(&["fields"], ".vti")
+        || snapshot_of(&["particles"], ".vtp")
+        || snapshot_of(crate::scenario::PICTURE_FIELDS, ".png")
 }
 
-/// Refuses a directory that holds a run (a `summary.json`), unless
-/// `overwrite`, in which case the files a run writes are removed (nothing
-/// else in the directory is touched).
-pub fn claim_output_dir(dir: &Path, overwrite: bool) -> Result<(), OutputError> {
-    let summary = dir.join("summary.json");
-    if !summary.exists() {
-        return Ok(());
-    }
-    if !overwrite {
-        let status = std::fs::read_to_string(&summary)
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|v| v["status"].as_str().map(String::from))
-            .unwrap_or_else(|| "unreadable".into());
-        return Err(OutputError::Occupied {
-            dir: dir.display().to_string(),
-            what: format!("summary.json with status `{status}`"),
-        });
-    }
-    let entries = std::fs::read_dir(dir).map_err(io_err(dir))?;
+/// The files of an earlier run in `dir` (empty if none, or no directory).
+fn run_files(dir: &Path) -> Result<Vec<PathBuf>, OutputError> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
     for e in entries {
         let e = e.map_err(io_err(dir))?;
-        let name = e.file_name().to_string_lossy().into_owned();
-        if e.path().is_file() && is_run_output(&name) {
-            std::fs::remove_file(e.path()).map_err(io_err(&e.path()))?;
+        if e.path().is_file() && is_run_output(&e.file_name().to_string_lossy()) {
+            out.push(e.path());
         }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Refuses a directory that holds files of a run (a summary, history,
+/// snapshots or pictures), unless `overwrite`. Changes nothing.
+pub fn check_output_dir(dir: &Path, overwrite: bool) -> Result<(), OutputError> {
+    let files = run_files(dir)?;
+    if overwrite || files.is_empty() {
+        return Ok(());
+    }
+    let summary = dir.join("summary.json");
+    let what = match std::fs::read_to_string(&summary) {
+        Ok(t) => {
+            let status = serde_json::from_str::<serde_json::Value>(&t)
+                .ok()
+                .and_then(|v| v["status"].as_str().map(String::from))
+                .unwrap_or_else(|| "unreadable".into());
+            format!("summary.json with status `{status}`")
+        }
+        Err(_) => format!(
+            "{} file(s) of a run, e.g. {}",
+            files.len(),
+            files[0].file_name().unwrap_or_default().to_string_lossy()
+        ),
+    };
+    Err(OutputError::Occupied {
+        dir: dir.display().to_string(),
+        what,
+    })
+}
+
+/// With `overwrite`, removes the files of an earlier run from `dir`, except
+/// `summary.json`, which the caller has already replaced (so that a failure
+/// half-way never leaves an earlier `completed` summary over a partial
+/// directory). Nothing else in the directory is touched.
+fn clear_earlier_run(dir: &Path) -> Result<(), OutputError> {
+    for f in run_files(dir)? {
+        if f.file_name().is_some_and(|n| n == "summary.json") {
+            continue;
+        }
+        std::fs::remove_file(&f).map_err(io_err(&f))?;
     }
     Ok(())
 }
@@ -351,7 +384,7 @@ impl Snapshots {
             reason,
         };
         if out.vtk {
-            let name = format!("fields_{k:04}.vti");
+            let name = snapshot_name("fields", k, "vti");
             let path = self.dir.join(&name);
             let mut fields = vec![
                 NamedField {
@@ -393,7 +426,7 @@ impl Snapshots {
         }
         if out.particles {
             let pt = &sim.particles;
-            let name = format!("particles_{k:04}.vtp");
+            let name = snapshot_name("particles", k, "vtp");
             let path = self.dir.join(&name);
             let mut fields = vec![
                 NamedField {
@@ -438,7 +471,7 @@ impl Snapshots {
                     "magnetic_pressure" if s.magnetic.is_some() => (&pb, "magnetic pressure B²/2"),
                     _ => continue,
                 };
-                let path = self.dir.join(format!("{field}_{k:04}.png"));
+                let path = self.dir.join(snapshot_name(field, k, "png"));
                 let title = format!("{}: {label}, t = {:.4}", scn.name, sim.time);
                 let bytes = field_png(&FieldPicture {
                     title: &title,
@@ -503,14 +536,18 @@ pub fn run_to_summary(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summ
 
 fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunError> {
     let scn = &loaded.scenario;
+    // Refused before any work, and before anything is written.
+    check_output_dir(&opts.out_dir, opts.overwrite)?;
     let mut sim = Simulation::new(scn)?;
     prepare_output_dir(&opts.out_dir)?;
-    claim_output_dir(&opts.out_dir, opts.overwrite)?;
     // Mark the directory as holding a run in progress, so that a crash or a
     // failed write never leaves an earlier run's summary claiming completion.
     let summary_path = opts.out_dir.join("summary.json");
     let running = serde_json::json!({"scenario": scn.name, "status": "running"});
     write_atomic(&summary_path, running.to_string().as_bytes()).map_err(io_err(&summary_path))?;
+    if opts.overwrite {
+        clear_earlier_run(&opts.out_dir)?;
+    }
     let threads = rayon::current_num_threads();
     let initial = totals(&sim);
     let particles_initial = sim.particles.len();
@@ -735,6 +772,7 @@ mod tests {
             "particles_0000.vtp",
             "density_0012.png",
             "magnetic_pressure_0001.png",
+            "fields_12345.vti",
             ".summary.json.4242.0.tmp",
             ".fields_0001.vti.7.3.tmp",
         ] {
@@ -745,6 +783,8 @@ mod tests {
             "summary.json.bak",
             "fields_12.vti",
             "my_plot.png",
+            "figure_0001.png",
+            "mine_0002.png",
             "_0001.png",
             "results.csv",
             ".hidden",

@@ -211,6 +211,17 @@ pub struct StudyRow {
     pub div_b_l2_rel: Option<f64>,
     /// Final over initial magnetic energy of the grid field (magnetic scenes).
     pub magnetic_energy_ratio: Option<f64>,
+    /// The safety mechanisms that acted, with their counts (only those
+    /// that did): `floor_specific_energy` (particle-steps), `limiter`
+    /// (the grid solver's limiter uses), the grid solver's own safeguards
+    /// (`viscosity_dropped_cell_steps`), and the moving grid's
+    /// `remaps_from_last_field`.
+    #[serde(default)]
+    pub safety: BTreeMap<String, f64>,
+    /// Smallest cell density seen over the run.
+    pub min_density: Option<f64>,
+    /// Smallest cell pressure seen over the run.
+    pub min_pressure: Option<f64>,
     /// Floor uses.
     pub floors_used: u64,
     /// Limiter uses.
@@ -294,6 +305,24 @@ impl StudyRow {
                 .magnetic
                 .as_ref()
                 .and_then(|m| finite(m.magnetic_energy_ratio)),
+            safety: {
+                let mut m = BTreeMap::new();
+                m.insert(
+                    "floor_specific_energy".to_string(),
+                    s.health.floors.specific_energy as f64,
+                );
+                m.insert("limiter".to_string(), s.health.limiters_used as f64);
+                m.extend(s.health.solver.iter().map(|(k, v)| (k.clone(), *v)));
+                if let Some(mg) = &s.magnetic {
+                    if let Some(&n) = mg.counters.get("remaps_from_last_field") {
+                        m.insert("remaps_from_last_field".to_string(), n);
+                    }
+                }
+                m.retain(|_, v| *v != 0.0);
+                m
+            },
+            min_density: finite(s.health.min_density),
+            min_pressure: finite(s.health.min_pressure),
             floors_used: s.health.floors_used,
             limiters_used: s.health.limiters_used,
             steps: s.steps,
@@ -1129,7 +1158,7 @@ pub fn results_csv(rows: &[StudyRow]) -> String {
     for k in &keys {
         s.push_str(&format!(",{k}"));
     }
-    s.push_str(",mass_rel,energy_rel,momentum_abs,div_b_max_rel,div_b_l2_rel,magnetic_energy_ratio,floors_used,limiters_used,steps,time,wall_seconds,step_seconds,particles,threads,concurrent_runs,particle_steps_per_second,cell_steps_per_second,failure\n");
+    s.push_str(",mass_rel,energy_rel,momentum_abs,div_b_max_rel,div_b_l2_rel,magnetic_energy_ratio,min_density,min_pressure,floors_used,limiters_used,safety,steps,time,wall_seconds,step_seconds,particles,threads,concurrent_runs,particle_steps_per_second,cell_steps_per_second,failure\n");
     let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:e}"));
     let quote = |t: &str| format!("\"{}\"", t.replace('"', "'").replace('\n', " "));
     for r in rows {
@@ -1148,15 +1177,24 @@ pub fn results_csv(rows: &[StudyRow]) -> String {
             s.push_str(&format!(",{}", opt(r.errors.get(k).copied())));
         }
         s.push_str(&format!(
-            ",{},{},{},{},{},{},{},{},{},{:e},{:e},{:e},{},{},{},{:e},{:e},{}\n",
+            ",{},{},{},{},{},{},{},{},{},{},{},{},{:e},{:e},{:e},{},{},{},{:e},{:e},{}\n",
             opt(r.mass_rel),
             opt(r.energy_rel),
             opt(r.momentum_abs),
             opt(r.div_b_max_rel),
             opt(r.div_b_l2_rel),
             opt(r.magnetic_energy_ratio),
+            opt(r.min_density),
+            opt(r.min_pressure),
             r.floors_used,
             r.limiters_used,
+            quote(
+                &r.safety
+                    .iter()
+                    .map(|(k, v)| format!("{k}={v}"))
+                    .collect::<Vec<_>>()
+                    .join(";")
+            ),
             r.steps,
             r.time,
             r.wall_seconds,
@@ -1340,6 +1378,49 @@ fn case_measure(rows: &[StudyRow], case: &str) -> Option<String> {
         .find_map(|r| r.error_measure.clone())
 }
 
+/// The overview table: every run on one line, with what a reader of an
+/// extreme case asks first (did it complete, how positive did it stay,
+/// which safety mechanism acted, why did it fail).
+fn overview(rows: &[StudyRow]) -> String {
+    let mut s = String::from(
+        "## Overview\n\n| case | variant | rung | status | error | energy_rel | min density | min pressure | wall s | safety mechanisms that acted | failure |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let err = match (&r.error_measure, r.error) {
+            (Some(m), Some(v)) => format!("{m} {v:.3e}"),
+            _ => "–".into(),
+        };
+        let safety = if r.safety.is_empty() {
+            "none".to_string()
+        } else {
+            r.safety
+                .iter()
+                .map(|(k, v)| format!("{k} {v}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let failure = r
+            .failure
+            .as_deref()
+            .and_then(|f| f.lines().next())
+            .unwrap_or("–")
+            .replace('|', "/");
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {err} | {} | {} | {} | {} | {safety} | {failure} |\n",
+            r.case,
+            r.variant,
+            r.rung,
+            r.status,
+            sci(r.energy_rel),
+            sci(r.min_density),
+            sci(r.min_pressure),
+            secs(r.wall_seconds)
+        ));
+    }
+    s.push('\n');
+    s
+}
+
 /// `report.md`.
 pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
     let rows = &results.rows;
@@ -1379,6 +1460,7 @@ pub fn report(spec: &StudySpec, results: &StudyResults) -> String {
             jobs.iter().map(|t| t.to_string()).collect::<Vec<_>>().join(" or ")
         ));
     }
+    s.push_str(&overview(rows));
     for case in cases_in(rows) {
         let variants = variants_in(rows, &case);
         let case_rows: Vec<&StudyRow> = rows.iter().filter(|r| r.case == case).collect();

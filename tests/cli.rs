@@ -545,6 +545,8 @@ fn an_earlier_run_is_refused_unless_overwritten() {
     assert_ok(&run("0.005", &[]), "first run");
     assert_eq!(vti(), 5, "snapshots at t = 0, 0.005, 0.01, 0.015, 0.02");
     fs::write(dir.join("notes.txt"), "mine").unwrap();
+    // A user picture named like a snapshot, but of no picture field.
+    fs::write(dir.join("figure_0001.png"), "mine").unwrap();
     let before = fs::read(dir.join("summary.json")).unwrap();
     let names_before = names_in(&dir);
 
@@ -574,4 +576,8 @@ fn an_earlier_run_is_refused_unless_overwritten() {
         names_in(&dir)
     );
     assert_eq!(fs::read_to_string(dir.join("notes.txt")).unwrap(), "mine");
+    assert_eq!(
+        fs::read_to_string(dir.join("figure_0001.png")).unwrap(),
+        "mine"
+    );
 }

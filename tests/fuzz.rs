@@ -22,14 +22,30 @@ fn repo() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
+/// The shipped scenarios, `scenarios/*.json` and `scenarios/extreme/*.json`.
 fn shipped() -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = fs::read_dir(repo().join("scenarios"))
-        .unwrap()
+    let mut v: Vec<PathBuf> = ["scenarios", "scenarios/extreme"]
+        .iter()
+        .flat_map(|d| fs::read_dir(repo().join(d)).unwrap())
         .map(|e| e.unwrap().path())
         .filter(|p| p.is_file() && p.extension().is_some_and(|x| x == "json"))
         .collect();
     v.sort();
+    assert!(v.len() > 20, "{v:?}");
     v
+}
+
+/// A clear error says where (`fuzz.json:line:column`, an override, or a
+/// field in backquotes) and, for everything but malformed text, how to fix it.
+fn assert_clear(e: &dyn std::fmt::Display, text: &str) {
+    let m = e.to_string();
+    let located = m.contains("fuzz.json:") || m.contains('`');
+    assert!(located, "an error that names nothing: {m}\n{text}");
+    let parse = m.starts_with("fuzz.json:");
+    assert!(
+        parse || m.contains("fix"),
+        "an error without a fix: {m}\n{text}"
+    );
 }
 
 /// The scenario with a small grid (16 cells along x), if that still loads;
@@ -254,7 +270,7 @@ fn try_one(text: &str, overrides: &[String], tally: &mut Tally) {
     .unwrap_or_else(|_| panic!("the loader panicked on {overrides:?}\n{text}"));
     match loaded {
         Err(e) => {
-            assert!(!e.to_string().trim().is_empty(), "empty error for\n{text}");
+            assert_clear(&e, text);
             tally.rejected += 1;
         }
         Ok(l) => {
@@ -283,7 +299,7 @@ fn try_one(text: &str, overrides: &[String], tally: &mut Tally) {
             match built {
                 Ok(()) => tally.built += 1,
                 Err(e) => {
-                    assert!(!e.to_string().trim().is_empty(), "empty error for\n{text}");
+                    assert_clear(&e, text);
                     tally.refused_at_build += 1;
                 }
             }
