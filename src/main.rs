@@ -108,7 +108,12 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // An interrupted run ends as the signal's default would (128 +
+            // its number), so shells and schedulers see what happened.
+            match e.downcast_ref::<flipmhd::run::RunError>() {
+                Some(r) => ExitCode::from(r.exit_code()),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }
@@ -150,7 +155,7 @@ fn real_main() -> anyhow::Result<()> {
             opts.snapshots = !no_snapshots;
             opts.overwrite = overwrite;
             let summary = run(&loaded, &opts)
-                .with_context(|| format!("run of {} failed", scenario.display()))?;
+                .with_context(|| format!("run of {} did not complete", scenario.display()))?;
             println!(
                 "{}: {} steps to t = {:.4} in {:.2} s ({:.3e} particle-steps/s, {} threads)",
                 summary.scenario,

@@ -69,6 +69,83 @@ pub enum RunError {
     /// The thread pool could not be built.
     #[error("cannot start {0} worker threads: {1}")]
     Threads(usize, String),
+    /// A signal (SIGINT, SIGTERM) stopped the run between two steps; the
+    /// summary (status `interrupted`), the history and a final snapshot of
+    /// that state were written.
+    #[error("interrupted by {signal} at step {step}, t = {time:.6e}\n  the summary of the interrupted run is in {summary_path}")]
+    Interrupted {
+        /// `SIGINT` or `SIGTERM`.
+        signal: String,
+        /// Steps completed.
+        step: u64,
+        /// Simulated time reached.
+        time: f64,
+        /// Where the summary went.
+        summary_path: String,
+    },
+}
+
+impl RunError {
+    /// The exit code a command line should end with: 128 + the signal
+    /// number for an interrupted run (130 for SIGINT, 143 for SIGTERM), 1
+    /// otherwise.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            RunError::Interrupted { signal, .. } if signal == "SIGTERM" => 143,
+            RunError::Interrupted { .. } => 130,
+            _ => 1,
+        }
+    }
+}
+
+/// SIGINT and SIGTERM, caught for the length of a run: the run stops at the
+/// next step boundary with its outputs written. A second signal of either
+/// kind ends the process at once (exit 1), as an impatient user expects.
+struct Signals {
+    caught: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    ids: Vec<signal_hook::SigId>,
+}
+
+impl Signals {
+    fn catch() -> Signals {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        let caught = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let mut ids = Vec::new();
+        for sig in [SIGINT, SIGTERM] {
+            let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            // Registration fails only for forbidden signals; then the
+            // default action simply stays.
+            if let Ok(id) = signal_hook::flag::register_conditional_shutdown(sig, 1, flag.clone()) {
+                ids.push(id);
+            }
+            if let Ok(id) = signal_hook::flag::register(sig, flag) {
+                ids.push(id);
+            }
+            if let Ok(id) = signal_hook::flag::register_usize(sig, caught.clone(), sig as usize) {
+                ids.push(id);
+            }
+        }
+        Signals { caught, ids }
+    }
+
+    /// The signal caught so far, if any.
+    fn caught(&self) -> Option<&'static str> {
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        match self.caught.load(std::sync::atomic::Ordering::SeqCst) {
+            0 => None,
+            s if s == SIGTERM as usize => Some("SIGTERM"),
+            s if s == SIGINT as usize => Some("SIGINT"),
+            _ => Some("a signal"),
+        }
+    }
+}
+
+impl Drop for Signals {
+    fn drop(&mut self) {
+        for id in self.ids.drain(..) {
+            signal_hook::low_level::unregister(id);
+        }
+    }
 }
 
 /// Health of the run.
@@ -345,6 +422,8 @@ pub fn prepare_output_dir(dir: &Path) -> Result<(), OutputError> {
 struct Snapshots {
     dir: PathBuf,
     count: usize,
+    /// Simulated time of the last snapshot written.
+    last_time: Option<f64>,
     fields: PvdCollection,
     particles: PvdCollection,
 }
@@ -487,6 +566,7 @@ impl Snapshots {
             }
         }
         self.count += 1;
+        self.last_time = Some(sim.time);
         Ok(())
     }
 }
@@ -556,6 +636,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     let mut snaps = Snapshots {
         dir: opts.out_dir.clone(),
         count: 0,
+        last_time: None,
         fields: PvdCollection::new(),
         particles: PvdCollection::new(),
     };
@@ -587,7 +668,13 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
         t_end
     };
     let mut failure: Option<SimulationError> = None;
+    let signals = Signals::catch();
+    let mut interrupted: Option<&'static str> = None;
     while t_end - sim.time > eps {
+        if let Some(s) = signals.caught() {
+            interrupted = Some(s);
+            break;
+        }
         if sim.step >= scn.time.max_steps {
             failure = Some(SimulationError {
                 step: sim.step,
@@ -658,13 +745,23 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
         bar.set_message(format!("step {} t = {:.4e}", sim.step, sim.time));
     }
     bar.finish_and_clear();
+    drop(signals);
     if failure.is_none() {
         match sim.refresh_grid() {
             Ok(()) => minima = minima.min(grid_minima(&sim)),
             Err(e) => failure = Some(e),
         }
     }
-    let errors = if failure.is_none() {
+    // An interrupted run ends on a complete step: its state is written as
+    // the last snapshot (unless that time was just written).
+    if interrupted.is_some()
+        && failure.is_none()
+        && opts.snapshots
+        && snaps.last_time.is_none_or(|t| t < sim.time)
+    {
+        snaps.write(&sim, scn)?;
+    }
+    let errors = if failure.is_none() && interrupted.is_none() {
         sim.problem_errors()
     } else {
         BTreeMap::new()
@@ -686,10 +783,12 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     let summary = Summary {
         warnings,
         scenario: scn.name.clone(),
-        status: if failure.is_none() {
-            "completed"
-        } else {
+        status: if failure.is_some() {
             "failed"
+        } else if interrupted.is_some() {
+            "interrupted"
+        } else {
+            "completed"
         }
         .into(),
         failure: failure.as_ref().map(|e| e.to_string()),
@@ -747,6 +846,14 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     let path = opts.out_dir.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
     write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
+    if let (Some(signal), None) = (interrupted, &failure) {
+        return Err(RunError::Interrupted {
+            signal: signal.into(),
+            step: sim.step,
+            time: sim.time,
+            summary_path: path.display().to_string(),
+        });
+    }
     match failure {
         None => Ok(summary),
         Some(error) => Err(RunError::Simulation {

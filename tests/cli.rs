@@ -581,3 +581,83 @@ fn an_earlier_run_is_refused_unless_overwritten() {
         "mine"
     );
 }
+
+/// SIGINT or SIGTERM stops a run at the next step boundary: the summary
+/// says `interrupted` (with the steps and time reached), the history holds
+/// every step done, the state reached is written as the last snapshot, and
+/// the exit code is 128 + the signal (130, 143).
+#[cfg(unix)]
+#[test]
+fn a_signal_stops_a_run_with_its_outputs_written() {
+    use std::time::{Duration, Instant};
+    let scn = repo().join("scenarios").join("orszag_tang.json");
+    for (signal, code) in [("INT", 130), ("TERM", 143)] {
+        let tmp = TempDir::new().unwrap();
+        let dir = tmp.path().join("ot");
+        // 128² to t = 0.5 takes about 8 s: long enough to be interrupted.
+        let mut child = Command::new(env!("CARGO_BIN_EXE_flipmhd"))
+            .current_dir(tmp.path())
+            .args([
+                "run",
+                scn.to_str().unwrap(),
+                "--out",
+                dir.to_str().unwrap(),
+                "--set",
+                "grid.nx=128",
+                "--set",
+                "grid.ny=128",
+                "--set",
+                "output.every=0",
+                "--set",
+                "output.pictures=[\"density\"]",
+            ])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        // Wait for the first snapshot (t = 0): the time loop has started.
+        let start = Instant::now();
+        while !dir.join("fields_0000.vti").exists() {
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "the run never started"
+            );
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the run ended before the signal"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        let sent = Command::new("kill")
+            .args([format!("-{signal}"), child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(sent.success());
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(code), "SIG{signal}: {stderr}");
+        assert!(
+            stderr.contains(&format!("interrupted by SIG{signal}")),
+            "{stderr}"
+        );
+        let summary: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+        assert_eq!(summary["status"], "interrupted", "SIG{signal}");
+        let steps = summary["steps"].as_u64().unwrap();
+        let time = summary["time"].as_f64().unwrap();
+        assert!(
+            steps > 0 && time > 0.0 && time < 0.5,
+            "{steps} steps, t = {time}"
+        );
+        let history = fs::read_to_string(dir.join("history.csv")).unwrap();
+        assert_eq!(history.lines().count() as u64, steps + 1, "a row per step");
+        assert!(
+            dir.join("fields_0001.vti").is_file(),
+            "the state reached is written"
+        );
+        assert!(dir.join("density_0001.png").is_file());
+        let names = names_in(&dir);
+        assert!(!names.iter().any(|n| n.ends_with(".tmp")), "{names:?}");
+    }
+}
