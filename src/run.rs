@@ -670,6 +670,17 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     let mut failure: Option<SimulationError> = None;
     let signals = Signals::catch();
     let mut interrupted: Option<&'static str> = None;
+    // The particles before the step under way (outside the step's timing).
+    struct Good {
+        particles: crate::particles::Particles,
+        step: u64,
+        time: f64,
+    }
+    let mut good = (out.last_good_state && opts.snapshots).then(|| Good {
+        particles: sim.particles.clone(),
+        step: sim.step,
+        time: sim.time,
+    });
     while t_end - sim.time > eps {
         if let Some(s) = signals.caught() {
             interrupted = Some(s);
@@ -687,6 +698,10 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             break;
         }
         let n = sim.particles.len() as f64;
+        if let Some(g) = good.as_mut() {
+            g.particles.clone_from(&sim.particles);
+            (g.step, g.time) = (sim.step, sim.time);
+        }
         let t0 = Instant::now();
         // The next step's projection (steps 1, 2), done now so that the
         // observation, the minima and the history see the current state; the
@@ -746,6 +761,29 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     }
     bar.finish_and_clear();
     drop(signals);
+    // A failed run ends with the last good state: the particles from before
+    // the failing step, projected again, as its final snapshot.
+    let mut last_good: Option<String> = None;
+    if let (Some(_), Some(g)) = (&failure, good.take()) {
+        sim.replace_particles(g.particles);
+        (sim.step, sim.time) = (g.step, g.time);
+        if sim.refresh_grid().is_ok() {
+            snaps.write(&sim, scn)?;
+            let k = snaps.count - 1;
+            last_good = Some(format!(
+                "the last good state (step {}, t = {:.6e}, before the failing step) is the last snapshot, number {k} ({}, {}){}",
+                g.step,
+                g.time,
+                snapshot_name("fields", k, "vti"),
+                snapshot_name("particles", k, "vtp"),
+                if sim.magnetic_record.is_some() {
+                    "; its particles are exact, its magnetic field is projected from the strategy's state, which may be one step further"
+                } else {
+                    ""
+                }
+            ));
+        }
+    }
     if failure.is_none() {
         match sim.refresh_grid() {
             Ok(()) => minima = minima.min(grid_minima(&sim)),
@@ -777,6 +815,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             warnings.push(format!("the moving grid could not be inverted {n} times when it was remapped: those remaps restarted from the previous step's field (one step of advection of A_z lost each time); lower the CFL number or remap earlier (magnetic.remap)"));
         }
     }
+    warnings.extend(last_good);
     if sim.magnetic_record.is_some() && sim.open_boundaries {
         warnings.push("energy_rel does not account the Poynting flux through outflow sides (nor the Lorentz force's work there): in this magnetic scene it is not a conservation check".into());
     }

@@ -188,6 +188,11 @@ pub struct OutputSpec {
     /// A history row every this many steps (the last step always gets one).
     #[serde(default = "one")]
     pub history_every: u64,
+    /// Keep a copy of the particles from before each step, so that a failed
+    /// run writes the last good state as its final snapshot (one copy of
+    /// the particle columns per step; `false` saves it).
+    #[serde(default = "yes")]
+    pub last_good_state: bool,
 }
 
 fn yes() -> bool {
@@ -209,6 +214,7 @@ impl Default for OutputSpec {
             png: true,
             pictures: default_pictures(),
             history_every: 1,
+            last_good_state: true,
         }
     }
 }

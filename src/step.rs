@@ -266,6 +266,14 @@ impl Simulation {
         self.problem.primary_error()
     }
 
+    /// Replaces the particles (e.g. by a copy of an earlier state) and
+    /// marks the grid projection stale, so the next `refresh_grid` projects
+    /// them. The plugins' own state (moving-grid markers) is not rolled back.
+    pub fn replace_particles(&mut self, particles: crate::particles::Particles) {
+        self.particles = particles;
+        self.grid_current = false;
+    }
+
     /// Re-projects the particles to the grid (steps 1 and 2 only), so that the
     /// grid state describes the particles at the current time.
     pub fn refresh_grid(&mut self) -> Result<(), SimulationError> {

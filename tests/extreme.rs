@@ -129,7 +129,8 @@ fn every_extreme_case_stays_finite_and_positive() {
 /// A genuinely unstable combination, the 1e6 blast with neither artificial
 /// viscosity nor the vacuum-edge limiter, stops with a `SimulationError`
 /// that names the step, time, particle, quantity and value; the summary is
-/// marked failed and the exit code is non-zero.
+/// marked failed, the last good state is the final snapshot, and the exit
+/// code is non-zero.
 #[test]
 fn an_unstable_combination_fails_loudly() {
     let tmp = tempfile::tempdir().unwrap();
@@ -142,7 +143,8 @@ fn an_unstable_combination_fails_loudly() {
             scn.to_str().unwrap(),
             "--out",
             out.to_str().unwrap(),
-            "--no-snapshots",
+            "--set",
+            "output.pictures=[]",
             "--set",
             "grid.nx=32",
             "--set",
@@ -163,4 +165,23 @@ fn an_unstable_combination_fails_loudly() {
     assert_eq!(summary["status"], "failed");
     assert!(summary["failure"].as_str().unwrap().contains("at particle"));
     assert!(out.join("history.csv").is_file());
+    // The last good state, from before the failing step, is the final
+    // snapshot, at the time the failing step started.
+    let time = summary["time"].as_f64().unwrap();
+    let failure = summary["failure"].as_str().unwrap();
+    assert!(
+        failure.contains(&format!("t = {time:.6e}")),
+        "{failure} vs t = {time}"
+    );
+    let pvd = std::fs::read_to_string(out.join("fields.pvd")).unwrap();
+    let last = pvd
+        .lines()
+        .filter_map(|l| l.split("timestep=\"").nth(1))
+        .filter_map(|r| r.split('"').next())
+        .next_back()
+        .unwrap();
+    assert_eq!(last.parse::<f64>().unwrap(), time, "{pvd}");
+    assert!(out.join("particles_0001.vtp").is_file());
+    let warnings = summary["warnings"].to_string();
+    assert!(warnings.contains("last good state"), "{warnings}");
 }
