@@ -189,22 +189,25 @@ fn check_accepts_every_shipped_scenario() {
 }
 
 /// Runs the sod scenario small into `dir` and returns (stdout, stderr).
-fn run_small_sod(cwd: &Path, dir: &Path) -> (String, String) {
+/// `flipmhd run` of Sod at 32 cells to t = 0.02 into `dir`, with `extra` arguments.
+fn run_sod(cwd: &Path, dir: &Path, extra: &[&str]) -> Output {
     let sod = sod_path();
-    let out = flipmhd(
-        cwd,
-        &[
-            "run",
-            sod.to_str().unwrap(),
-            "--out",
-            dir.to_str().unwrap(),
-            "--set",
-            "grid.nx=32",
-            "--set",
-            "time.t_end=0.02",
-        ],
-    );
-    assert_ok(&out, "run sod")
+    let mut args = vec![
+        "run",
+        sod.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "grid.nx=32",
+        "--set",
+        "time.t_end=0.02",
+    ];
+    args.extend_from_slice(extra);
+    flipmhd(cwd, &args)
+}
+
+fn run_small_sod(cwd: &Path, dir: &Path) -> (String, String) {
+    assert_ok(&run_sod(cwd, dir, &[]), "run sod")
 }
 
 fn names_in(dir: &Path) -> Vec<String> {
@@ -518,23 +521,11 @@ fn compare_refuses_a_bad_variation() {
 fn an_earlier_run_is_refused_unless_overwritten() {
     let tmp = TempDir::new().unwrap();
     let dir = tmp.path().join("sod_out");
-    let sod = sod_path();
     let run = |every: &str, extra: &[&str]| {
-        let mut args = vec![
-            "run",
-            sod.to_str().unwrap(),
-            "--out",
-            dir.to_str().unwrap(),
-            "--set",
-            "grid.nx=32",
-            "--set",
-            "time.t_end=0.02",
-            "--set",
-        ];
         let every = format!("output.every={every}");
-        args.push(&every);
+        let mut args = vec!["--set", every.as_str()];
         args.extend_from_slice(extra);
-        flipmhd(tmp.path(), &args)
+        run_sod(tmp.path(), &dir, &args)
     };
     let vti = || {
         names_in(&dir)
