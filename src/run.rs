@@ -111,14 +111,18 @@ impl Signals {
         use signal_hook::consts::{SIGINT, SIGTERM};
         let caught = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
         let mut ids = Vec::new();
+        // One flag for both signals: whichever comes second ends the process.
+        let stopping = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         for sig in [SIGINT, SIGTERM] {
-            let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             // Registration fails only for forbidden signals; then the
-            // default action simply stays.
-            if let Ok(id) = signal_hook::flag::register_conditional_shutdown(sig, 1, flag.clone()) {
+            // default action simply stays. Per signal, the handlers run in
+            // the order registered: the shutdown check before the flag is set.
+            if let Ok(id) =
+                signal_hook::flag::register_conditional_shutdown(sig, 1, stopping.clone())
+            {
                 ids.push(id);
             }
-            if let Ok(id) = signal_hook::flag::register(sig, flag) {
+            if let Ok(id) = signal_hook::flag::register(sig, stopping.clone()) {
                 ids.push(id);
             }
             if let Ok(id) = signal_hook::flag::register_usize(sig, caught.clone(), sig as usize) {
