@@ -13,7 +13,7 @@ use crate::error::ScenarioError;
 use crate::output::atomic::write_atomic;
 use crate::run::{check_output_dir, run_to_summary, RunOptions};
 use crate::scenario::Scenario;
-use crate::study::{slug, RowPlace, StudyRow};
+use crate::study::{error_keys, slug, RowPlace, StudyRow};
 use std::path::{Path, PathBuf};
 
 /// One `--vary key=v1,v2,…`.
@@ -180,13 +180,6 @@ pub fn compare(
     Ok(rows)
 }
 
-fn error_keys(rows: &[Row]) -> Vec<String> {
-    let mut keys: Vec<String> = rows.iter().flat_map(|r| r.errors.keys().cloned()).collect();
-    keys.sort();
-    keys.dedup();
-    keys
-}
-
 fn num(v: Option<f64>) -> String {
     match v {
         Some(x) if x.is_finite() => format!("{x:.3e}"),
@@ -197,7 +190,7 @@ fn num(v: Option<f64>) -> String {
 
 /// The comparison as a Markdown table, the command above it.
 pub fn markdown(rows: &[Row], command: &str) -> String {
-    let keys = error_keys(rows);
+    let keys = error_keys(rows.iter());
     let mut s = format!("`{command}`\n\n| variant | status | ");
     for k in &keys {
         s.push_str(&format!("{k} | "));
@@ -235,7 +228,7 @@ pub fn markdown(rows: &[Row], command: &str) -> String {
 }
 
 fn csv(rows: &[Row]) -> String {
-    let keys = error_keys(rows);
+    let keys = error_keys(rows.iter());
     let mut s = String::from("variant,status");
     for k in &keys {
         s.push_str(&format!(",{k}"));

@@ -1144,7 +1144,8 @@ fn variants_in(rows: &[StudyRow], case: &str) -> Vec<String> {
     out
 }
 
-fn error_keys<'a>(rows: impl Iterator<Item = &'a StudyRow>) -> Vec<String> {
+/// Every error measure the rows report, sorted (the columns of a table).
+pub(crate) fn error_keys<'a>(rows: impl Iterator<Item = &'a StudyRow>) -> Vec<String> {
     let mut keys: Vec<String> = rows.flat_map(|r| r.errors.keys().cloned()).collect();
     keys.sort();
     keys.dedup();
