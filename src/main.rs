@@ -225,7 +225,7 @@ tables in {}",
                 for r in &runs {
                     println!(
                         "{} / {} / {}: {} particles, in {}",
-                        r.case, r.variant, r.rung, r.particles, r.run_dir
+                        r.place.case, r.place.variant, r.place.rung, r.particles, r.place.run_dir
                     );
                 }
                 println!(

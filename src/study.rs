@@ -376,13 +376,9 @@ impl StudyRow {
 /// One planned run.
 #[derive(Debug)]
 struct Plan {
-    case: String,
-    variant: String,
-    rung: String,
-    resolution: usize,
-    error: Option<String>,
+    /// Where its row belongs (`concurrent_runs` is set when it runs).
+    place: RowPlace,
     loaded: LoadedScenario,
-    run_dir: String,
     fingerprint: String,
     /// Relative cost estimate (particles × cells along the longer side).
     weight: u64,
@@ -393,13 +389,8 @@ struct Plan {
 impl Plan {
     fn place(&self, concurrent_runs: usize) -> RowPlace {
         RowPlace {
-            case: self.case.clone(),
-            variant: self.variant.clone(),
-            rung: self.rung.clone(),
-            resolution: self.resolution,
-            run_dir: self.run_dir.clone(),
-            error: self.error.clone(),
             concurrent_runs,
+            ..self.place.clone()
         }
     }
 }
@@ -722,17 +713,20 @@ impl StudySpec {
                         fnv1a(format!("{version}\n{}", loaded.json).as_bytes())
                     );
                     plans.push(Plan {
-                        run_dir: format!(
-                            "runs/{}/{}/{}",
-                            slug(&case),
-                            slug(&v.name),
-                            slug(&rung_label)
-                        ),
-                        case: case.clone(),
-                        variant: v.name.clone(),
-                        rung: rung_label,
-                        resolution: nx,
-                        error: c.error.clone(),
+                        place: RowPlace {
+                            run_dir: format!(
+                                "runs/{}/{}/{}",
+                                slug(&case),
+                                slug(&v.name),
+                                slug(&rung_label)
+                            ),
+                            case: case.clone(),
+                            variant: v.name.clone(),
+                            rung: rung_label,
+                            resolution: nx,
+                            error: c.error.clone(),
+                            concurrent_runs: 0,
+                        },
                         loaded,
                         fingerprint,
                         weight,
@@ -742,11 +736,14 @@ impl StudySpec {
             }
         }
         for (k, a) in plans.iter().enumerate() {
-            if let Some(b) = plans[..k].iter().find(|b| b.run_dir == a.run_dir) {
+            if let Some(b) = plans[..k]
+                .iter()
+                .find(|b| b.place.run_dir == a.place.run_dir)
+            {
                 bail!(
                     "two runs of the study would share the directory {}: `{} / {} / {}` and `{} / {} / {}`\n  fix: {}",
-                    a.run_dir, b.case, b.variant, b.rung, a.case, a.variant, a.rung,
-                    if a.case == b.case && a.variant == b.variant {
+                    a.place.run_dir, b.place.case, b.place.variant, b.place.rung, a.place.case, a.place.variant, a.place.rung,
+                    if a.place.case == b.place.case && a.place.variant == b.place.variant {
                         "list each rung of a ladder once"
                     } else {
                         "give cases and variants names that differ in ASCII letters or digits (others become `_` in directory names)"
@@ -761,16 +758,10 @@ impl StudySpec {
 /// One run as planned (for `flipmhd study --plan`).
 #[derive(Debug, Clone)]
 pub struct PlannedRun {
-    /// Case name.
-    pub case: String,
-    /// Variant name.
-    pub variant: String,
-    /// Rung label.
-    pub rung: String,
+    /// Case, variant, rung and directory (under the study's output directory).
+    pub place: RowPlace,
     /// Particles at the start.
     pub particles: usize,
-    /// Its directory under the study's output directory.
-    pub run_dir: String,
 }
 
 /// Every run of a study at `ladder`, checked (scenarios loaded, plugins
@@ -781,11 +772,8 @@ pub fn plan(study_path: &Path, ladder: &str) -> anyhow::Result<Vec<PlannedRun>> 
     Ok(plans
         .into_iter()
         .map(|p| PlannedRun {
+            place: p.place,
             particles: p.particles,
-            case: p.case,
-            variant: p.variant,
-            rung: p.rung,
-            run_dir: p.run_dir,
         })
         .collect())
 }
@@ -812,7 +800,7 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
     let mut rows: Vec<Option<StudyRow>> = plans
         .iter()
         .map(|p| {
-            read_kept(&opts.out_dir.join(&p.run_dir).join("result.json"))
+            read_kept(&opts.out_dir.join(&p.place.run_dir).join("result.json"))
                 .filter(|k| k.fingerprint == p.fingerprint && k.build == build)
                 .map(|k| {
                     let mut row = k.row;
@@ -879,8 +867,11 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
                     return;
                 };
                 let plan = &plans[k];
-                bar.set_message(format!("{} / {} / {}", plan.case, plan.variant, plan.rung));
-                let dir = opts.out_dir.join(&plan.run_dir);
+                bar.set_message(format!(
+                    "{} / {} / {}",
+                    plan.place.case, plan.place.variant, plan.place.rung
+                ));
+                let dir = opts.out_dir.join(&plan.place.run_dir);
                 let run_opts = RunOptions {
                     out_dir: dir.clone(),
                     threads: Some(threads),
@@ -912,9 +903,9 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
                         if let Ok(mut f) = fatal.lock() {
                             f.get_or_insert(anyhow!(
                                 "{} / {} / {}: {e}",
-                                plan.case,
-                                plan.variant,
-                                plan.rung
+                                plan.place.case,
+                                plan.place.variant,
+                                plan.place.rung
                             ));
                         }
                         return;
@@ -943,9 +934,9 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
                 say(format!(
                     "[{n}/{}] {} / {} / {}: {} in {:.2} s{err}",
                     plans.len(),
-                    plan.case,
-                    plan.variant,
-                    plan.rung,
+                    plan.place.case,
+                    plan.place.variant,
+                    plan.place.rung,
                     row.status,
                     row.wall_seconds
                 ));
