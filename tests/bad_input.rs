@@ -1,5 +1,8 @@
 //! Contract: every bad input to `flipmhd check` / `flipmhd run` fails with a non-zero exit code, a clear `error:` message on stderr that names the problem, no panic, and no output file (the `--out` directory is not even created).
 
+mod common;
+use common::flipmhd;
+
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -30,16 +33,6 @@ fn sod_text() -> String {
 
 fn sod_value() -> serde_json::Value {
     serde_json::from_str(&sod_text()).expect("scenarios/sod.json is valid JSON")
-}
-
-/// Runs the binary with `args` inside `cwd` (so a default `runs/` directory
-/// would land in the temporary directory, never in the repository).
-fn flipmhd(cwd: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flipmhd"))
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .expect("start the flipmhd binary")
 }
 
 /// Asserts the common failure contract and returns stderr.

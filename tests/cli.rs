@@ -1,5 +1,8 @@
 //! Contract: the `flipmhd` binary lists its plugins (text and JSON), accepts every shipped scenario with `check`, and a small `run` writes a complete, consistent output directory (summary, history, VTK series, PNGs) with no temporary leftovers and no progress-bar noise when stderr is not a terminal.
 
+mod common;
+use common::{flipmhd, repo};
+
 use std::collections::BTreeSet;
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -8,21 +11,8 @@ use tempfile::TempDir;
 
 const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
 
-fn repo() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
 fn sod_path() -> PathBuf {
     repo().join("scenarios").join("sod.json")
-}
-
-/// Runs the binary with `args` inside `cwd`.
-fn flipmhd(cwd: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flipmhd"))
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .expect("start the flipmhd binary")
 }
 
 fn assert_ok(out: &Output, what: &str) -> (String, String) {

@@ -11,13 +11,10 @@
 //! particle, quantity and value named, a `failed` summary, and a non-zero
 //! exit.
 
-use flipmhd::study::{study, StudyOptions, StudyRow};
-use std::path::Path;
-use std::process::Command;
+mod common;
+use common::{flipmhd, repo};
 
-fn repo() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use flipmhd::study::{study, StudyOptions, StudyRow};
 
 fn rows() -> Vec<StudyRow> {
     let tmp = tempfile::tempdir().unwrap();
@@ -136,9 +133,9 @@ fn an_unstable_combination_fails_loudly() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("blast");
     let scn = repo().join("scenarios/extreme/blast_p1e6.json");
-    let o = Command::new(env!("CARGO_BIN_EXE_flipmhd"))
-        .current_dir(tmp.path())
-        .args([
+    let o = flipmhd(
+        tmp.path(),
+        &[
             "run",
             scn.to_str().unwrap(),
             "--out",
@@ -151,9 +148,8 @@ fn an_unstable_combination_fails_loudly() {
             "grid.ny=32",
             "--set",
             r#"grid_solver={"type": "explicit_lagrangian", "viscosity": {"linear": 0.0, "quadratic": 0.0}, "pressure": "energy"}"#,
-        ])
-        .output()
-        .unwrap();
+        ],
+    );
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");

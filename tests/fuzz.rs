@@ -8,6 +8,9 @@
 //! characters) and through random overrides. A share of the mutants must be
 //! accepted and a share rejected, so the fuzzer is not vacuous.
 
+mod common;
+use common::{flipmhd, repo};
+
 use flipmhd::scenario::Scenario;
 use flipmhd::step::Simulation;
 use rand::{Rng, SeedableRng};
@@ -15,12 +18,7 @@ use rand_pcg::Pcg64;
 use serde_json::{json, Value};
 use std::fs;
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn repo() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+use std::path::PathBuf;
 
 /// The shipped scenarios, `scenarios/*.json` and `scenarios/extreme/*.json`.
 fn shipped() -> Vec<PathBuf> {
@@ -356,11 +354,7 @@ fn check_never_panics_on_mutated_files() {
         };
         let file = tmp.path().join(format!("m{k}.json"));
         fs::write(&file, &text).unwrap();
-        let out = Command::new(env!("CARGO_BIN_EXE_flipmhd"))
-            .current_dir(tmp.path())
-            .args(["check", file.to_str().unwrap()])
-            .output()
-            .unwrap();
+        let out = flipmhd(tmp.path(), &["check", file.to_str().unwrap()]);
         let stderr = String::from_utf8_lossy(&out.stderr);
         let code = out.status.code();
         assert!(

@@ -6,26 +6,17 @@
 //! any run starts. Every shipped study plans (all its runs build) at both
 //! ladders.
 
+mod common;
+use common::{flipmhd, repo};
+
 use flipmhd::study::{study, StudyOptions, StudyResults, StudyRow};
 use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use tempfile::TempDir;
 
 const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
-
-fn repo() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn flipmhd(cwd: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_flipmhd"))
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .expect("start the flipmhd binary")
-}
 
 /// A study of the linear fast wave: two magnetic strategies, `ladder` cells
 /// along x, written into `dir`.

@@ -4,12 +4,26 @@
 use flipmhd::run::{run, RunOptions, Summary};
 use flipmhd::scenario::{LoadedScenario, Scenario};
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The repository root.
+pub fn repo() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
 
 /// Path of a shipped scenario.
 pub fn scenario_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("scenarios")
-        .join(name)
+    repo().join("scenarios").join(name)
+}
+
+/// Runs the `flipmhd` binary with `args` inside `cwd` (so a default `runs/`
+/// directory would land there, never in the repository) and waits for it.
+pub fn flipmhd(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_flipmhd"))
+        .current_dir(cwd)
+        .args(args)
+        .output()
+        .expect("start the flipmhd binary")
 }
 
 /// Loads a shipped scenario with overrides.
