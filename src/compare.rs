@@ -154,6 +154,8 @@ pub fn compare(
             progress: false,
             snapshots: false,
             overwrite: opts.overwrite,
+            checkpoint_every: None,
+            stop_after: None,
         };
         eprintln!("running {}", if label.is_empty() { "base" } else { label });
         let place = RowPlace {

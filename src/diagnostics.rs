@@ -28,6 +28,31 @@ impl Totals {
     pub fn energy(&self) -> f64 {
         self.kinetic + self.internal + self.magnetic
     }
+
+    /// The six totals in declaration order (for checkpoints).
+    pub fn to_array(&self) -> [f64; 6] {
+        [
+            self.mass,
+            self.momentum_x,
+            self.momentum_y,
+            self.kinetic,
+            self.internal,
+            self.magnetic,
+        ]
+    }
+
+    /// The inverse of [`to_array`](Self::to_array).
+    pub fn from_array(t: &[f64; 6]) -> Totals {
+        let [mass, momentum_x, momentum_y, kinetic, internal, magnetic] = *t;
+        Totals {
+            mass,
+            momentum_x,
+            momentum_y,
+            kinetic,
+            internal,
+            magnetic,
+        }
+    }
 }
 
 /// Sums over the particles in index order (deterministic).

@@ -9,6 +9,8 @@
 //! writes its outputs.
 #![warn(missing_docs)]
 
+pub mod build;
+pub mod checkpoint;
 pub mod compare;
 pub mod diagnostics;
 pub mod error;

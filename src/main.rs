@@ -40,6 +40,39 @@ enum Command {
         /// Replace a run already in the output directory.
         #[arg(long)]
         overwrite: bool,
+        /// Write a checkpoint (OUT/checkpoint.flipmhd, replaced each time)
+        /// every N steps (`500` or `steps=500`), every T of simulated time
+        /// (`time=0.1`) or every S wall seconds (`wall=600`).
+        #[arg(long, value_name = "INTERVAL")]
+        checkpoint_every: Option<String>,
+        /// Stop with a checkpoint after N steps (`steps=N`), S wall seconds
+        /// (`wall=S`) or on reaching simulated time T (`time=T`); exit code 75.
+        #[arg(long, value_name = "INTERVAL")]
+        stop_after: Option<String>,
+    },
+    /// Continue a run from its checkpoint, in the directory that holds it;
+    /// the outputs end as an uninterrupted run's, bit for bit.
+    Resume {
+        /// The checkpoint (OUT/checkpoint.flipmhd), or the run's directory.
+        checkpoint: PathBuf,
+        /// Worker threads (default: one per core).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// A new checkpoint interval (default: the run's own).
+        #[arg(long, value_name = "INTERVAL")]
+        checkpoint_every: Option<String>,
+        /// Stop again, with a checkpoint, as in `run` (steps and wall seconds
+        /// count from this invocation; a time is absolute).
+        #[arg(long, value_name = "INTERVAL")]
+        stop_after: Option<String>,
+        /// Resume even a run whose summary says it completed (its outputs
+        /// from the checkpoint on are replaced).
+        #[arg(long)]
+        overwrite: bool,
+        /// Accept a checkpoint written by another build of this version
+        /// (the continuation is then not guaranteed bit-identical).
+        #[arg(long)]
+        allow_other_build: bool,
     },
     /// Validate a scenario (and build its plugins) without running it.
     Check {
@@ -107,10 +140,16 @@ fn main() -> ExitCode {
     match real_main() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
+            let run_error = e.downcast_ref::<flipmhd::run::RunError>();
+            if let Some(stop @ flipmhd::run::RunError::Stopped { .. }) = run_error {
+                // Not an error: the run stopped where it was asked to.
+                eprintln!("{stop}");
+                return ExitCode::from(stop.exit_code());
+            }
             eprintln!("error: {e:#}");
             // An interrupted run ends as the signal's default would (128 +
             // its number), so shells and schedulers see what happened.
-            match e.downcast_ref::<flipmhd::run::RunError>() {
+            match run_error {
                 Some(r) => ExitCode::from(r.exit_code()),
                 None => ExitCode::FAILURE,
             }
@@ -142,6 +181,8 @@ fn real_main() -> anyhow::Result<()> {
             set,
             no_snapshots,
             overwrite,
+            checkpoint_every,
+            stop_after,
         } => {
             if threads == Some(0) {
                 anyhow::bail!("--threads 0: give at least one thread");
@@ -154,27 +195,44 @@ fn real_main() -> anyhow::Result<()> {
             opts.threads = threads;
             opts.snapshots = !no_snapshots;
             opts.overwrite = overwrite;
-            let summary = run(&loaded, &opts)
-                .with_context(|| format!("run of {} did not complete", scenario.display()))?;
-            println!(
-                "{}: {} steps to t = {:.4} in {:.2} s ({:.3e} particle-steps/s, {} threads)",
-                summary.scenario,
-                summary.steps,
-                summary.time,
-                summary.wall_seconds,
-                summary.particle_steps_per_second,
-                summary.threads
-            );
-            println!(
-                "  conservation: mass {:.2e}, energy {:.2e}, momentum {:.2e}",
-                summary.conservation.mass_rel,
-                summary.conservation.energy_rel,
-                summary.conservation.momentum_abs
-            );
-            for (k, v) in &summary.errors {
-                println!("  {k} = {v:.6e}");
+            opts.checkpoint_every = interval("--checkpoint-every", checkpoint_every)?;
+            opts.stop_after = interval("--stop-after", stop_after)?;
+            let summary = match run(&loaded, &opts) {
+                Err(e @ flipmhd::run::RunError::Stopped { .. }) => return Err(e.into()),
+                other => other
+                    .with_context(|| format!("run of {} did not complete", scenario.display()))?,
+            };
+            print_summary(&summary, &opts.out_dir);
+        }
+        Command::Resume {
+            checkpoint,
+            threads,
+            checkpoint_every,
+            stop_after,
+            overwrite,
+            allow_other_build,
+        } => {
+            if threads == Some(0) {
+                anyhow::bail!("--threads 0: give at least one thread");
             }
-            println!("  outputs in {}", opts.out_dir.display());
+            let opts = flipmhd::run::ResumeOptions {
+                threads,
+                progress: true,
+                checkpoint_every: interval("--checkpoint-every", checkpoint_every)?,
+                stop_after: interval("--stop-after", stop_after)?,
+                overwrite,
+                allow_other_build,
+            };
+            let summary = match flipmhd::run::resume(&checkpoint, &opts) {
+                Err(e @ flipmhd::run::RunError::Stopped { .. }) => return Err(e.into()),
+                other => other.with_context(|| format!("resume from {}", checkpoint.display()))?,
+            };
+            let dir = match checkpoint.parent() {
+                _ if checkpoint.is_dir() => checkpoint.clone(),
+                Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+                _ => PathBuf::from("."),
+            };
+            print_summary(&summary, &dir);
         }
         Command::Compare {
             scenario,
@@ -303,4 +361,37 @@ tables in {}",
         }
     }
     Ok(())
+}
+
+/// The few lines a finished run prints.
+fn print_summary(summary: &flipmhd::run::Summary, dir: &std::path::Path) {
+    println!(
+        "{}: {} steps to t = {:.4} in {:.2} s ({:.3e} particle-steps/s, {} threads)",
+        summary.scenario,
+        summary.steps,
+        summary.time,
+        summary.wall_seconds,
+        summary.particle_steps_per_second,
+        summary.threads
+    );
+    println!(
+        "  conservation: mass {:.2e}, energy {:.2e}, momentum {:.2e}",
+        summary.conservation.mass_rel,
+        summary.conservation.energy_rel,
+        summary.conservation.momentum_abs
+    );
+    for (k, v) in &summary.errors {
+        println!("  {k} = {v:.6e}");
+    }
+    println!("  outputs in {}", dir.display());
+}
+
+/// Parses an optional `--checkpoint-every` / `--stop-after` value.
+fn interval(
+    flag: &str,
+    spec: Option<String>,
+) -> anyhow::Result<Option<flipmhd::checkpoint::Interval>> {
+    spec.map(|s| flipmhd::checkpoint::Interval::parse(flag, &s))
+        .transpose()
+        .map_err(anyhow::Error::msg)
 }

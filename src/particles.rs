@@ -109,19 +109,78 @@ impl Particles {
             let mut k = keep.iter();
             c.retain(|_| *k.next().unwrap_or(&true));
         }
-        for c in [
+        for c in self.every_column_mut() {
+            filter(c, keep);
+        }
+    }
+
+    /// Saves every column (fluid and plugin) bit for bit into a checkpoint section.
+    pub fn save(&self, out: &mut crate::checkpoint::StateSection) {
+        for (name, c) in self.fluid_columns() {
+            out.put_f64s(name, c);
+        }
+        out.put_text("plugin_columns", &self.names.join("\n"));
+        for (name, c) in self.columns() {
+            out.put_f64s(&format!("column.{name}"), c);
+        }
+    }
+
+    /// Replaces every column by the saved one. The plugin columns must be
+    /// the ones this store has (the same plugins, in the same order); the
+    /// particle count may differ (outflow removes particles).
+    pub fn load(
+        &mut self,
+        saved: &crate::checkpoint::StateSection,
+    ) -> Result<(), crate::checkpoint::StateError> {
+        use crate::checkpoint::StateError;
+        let names = saved.text("plugin_columns")?;
+        if names != self.names.join("\n") {
+            return Err(StateError::new(
+                "plugin_columns",
+                format!(
+                    "are [{}] where this run's plugins keep [{}]",
+                    names.replace('\n', ", "),
+                    self.names.join(", ")
+                ),
+            ));
+        }
+        let n = saved.f64s("x")?.len();
+        let mut columns = Vec::new();
+        for (name, _) in self.fluid_columns() {
+            columns.push(saved.f64s_of_len(name, n)?.to_vec());
+        }
+        for name in &self.names {
+            columns.push(saved.f64s_of_len(&format!("column.{name}"), n)?.to_vec());
+        }
+        for (c, saved) in self.every_column_mut().zip(columns) {
+            *c = saved;
+        }
+        Ok(())
+    }
+
+    /// Every column, fluid then plugin, in order.
+    fn every_column_mut(&mut self) -> impl Iterator<Item = &mut Vec<f64>> {
+        [
             &mut self.x,
             &mut self.y,
             &mut self.u,
             &mut self.v,
             &mut self.m,
             &mut self.e,
-        ] {
-            filter(c, keep);
-        }
-        for c in &mut self.extra {
-            filter(c, keep);
-        }
+        ]
+        .into_iter()
+        .chain(self.extra.iter_mut())
+    }
+
+    fn fluid_columns(&self) -> [(&'static str, &[f64]); 6] {
+        [
+            ("x", &self.x),
+            ("y", &self.y),
+            ("u", &self.u),
+            ("v", &self.v),
+            ("m", &self.m),
+            ("e", &self.e),
+        ]
     }
 
     /// Reorders all columns so that new particle `k` is old particle `order[k]`.
@@ -131,17 +190,7 @@ impl Particles {
             scratch.extend(order.iter().map(|&k| c[k]));
             std::mem::swap(c, scratch);
         }
-        for c in [
-            &mut self.x,
-            &mut self.y,
-            &mut self.u,
-            &mut self.v,
-            &mut self.m,
-            &mut self.e,
-        ] {
-            apply(c, order, scratch);
-        }
-        for c in &mut self.extra {
+        for c in self.every_column_mut() {
             apply(c, order, scratch);
         }
     }

@@ -9,6 +9,7 @@
 //! registry (use [`register_plugin!`](crate::register_plugin)), so
 //! `flipmhd plugins` can list it and a test can check its example.
 
+use crate::checkpoint::{StateError, StateSection};
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Grid;
 use crate::particles::{Column, Particles};
@@ -73,6 +74,17 @@ pub trait GridSolverRuntime: Send + Sync + Debug {
     fn counters(&self) -> BTreeMap<String, f64> {
         BTreeMap::new()
     }
+    /// Saves what this runtime changes as the run goes (counters,
+    /// markers, time series, warm starts) into its checkpoint section, so
+    /// that [`load_state`](Self::load_state) on a runtime freshly built from
+    /// the same scenario continues bit for bit. What `build` recreates need
+    /// not be saved, nor work arrays that every step overwrites before reading.
+    /// The default saves nothing: right only for a runtime with no such state.
+    fn save_state(&self, _out: &mut StateSection) {}
+    /// Restores what [`save_state`](Self::save_state) saved.
+    fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {
+        Ok(())
+    }
 }
 
 // ---------------------------------------------------------------- volume update
@@ -117,6 +129,14 @@ pub trait VolumeRuntime: Send + Sync + Debug {
         ctx: &VolumeContext,
         particles: &mut Particles,
     ) -> Result<(), SimulationError>;
+    /// Saves the update's own state beyond its particle columns (which the
+    /// checkpoint holds with the particles); see
+    /// [`GridSolverRuntime::save_state`]. The default saves nothing.
+    fn save_state(&self, _out: &mut StateSection) {}
+    /// Restores what [`save_state`](Self::save_state) saved.
+    fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {
+        Ok(())
+    }
 }
 
 // ---------------------------------------------------------------- magnetic strategy
@@ -170,6 +190,14 @@ pub trait MagneticRuntime: Send + Sync + Debug {
     /// a moving grid, Poisson iterations, ...).
     fn counters(&self) -> BTreeMap<String, f64> {
         BTreeMap::new()
+    }
+    /// Saves the strategy's state beyond its particle columns (markers, a
+    /// Poisson warm start, counters); see [`GridSolverRuntime::save_state`].
+    /// The default saves nothing.
+    fn save_state(&self, _out: &mut StateSection) {}
+    /// Restores what [`save_state`](Self::save_state) saved.
+    fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {
+        Ok(())
     }
 }
 
@@ -270,6 +298,14 @@ pub trait ProblemRuntime: Send + Sync + Debug {
     /// hydrodynamic problem, which needs no magnetic strategy).
     fn magnetic(&self) -> Option<&dyn InitialField> {
         None
+    }
+    /// Saves what [`observe`](Self::observe) has gathered (a time series, a
+    /// peak); see [`GridSolverRuntime::save_state`]. The default saves
+    /// nothing.
+    fn save_state(&self, _out: &mut StateSection) {}
+    /// Restores what [`save_state`](Self::save_state) saved.
+    fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {
+        Ok(())
     }
 }
 

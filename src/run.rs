@@ -2,7 +2,8 @@
 //! file (summary, history, VTK fields and particles, PNG pictures), each
 //! written atomically.
 
-use crate::diagnostics::{conservation, grid_minima, totals, Conservation, Totals};
+use crate::checkpoint::{self, Checkpoint, CheckpointError, Interval, StateError, StateSection};
+use crate::diagnostics::{conservation, grid_minima, totals, Conservation, GridMinima, Totals};
 use crate::error::{OutputError, ScenarioError, SimulationError};
 use crate::grid::Stagger;
 use crate::output::atomic::write_atomic;
@@ -32,6 +33,12 @@ pub struct RunOptions {
     /// Replace a run already in `out_dir` (its files are removed first);
     /// without it such a directory is refused.
     pub overwrite: bool,
+    /// Write a checkpoint at this interval (`--checkpoint-every`).
+    pub checkpoint_every: Option<Interval>,
+    /// Stop, with a checkpoint, after this many steps or wall seconds of
+    /// this invocation, or on reaching this simulated time (`--stop-after`):
+    /// for batch jobs with a time limit.
+    pub stop_after: Option<Interval>,
 }
 
 impl RunOptions {
@@ -43,6 +50,8 @@ impl RunOptions {
             progress: true,
             snapshots: true,
             overwrite: false,
+            checkpoint_every: None,
+            stop_after: None,
         }
     }
 }
@@ -69,13 +78,34 @@ pub enum RunError {
     /// The thread pool could not be built.
     #[error("cannot start {0} worker threads: {1}")]
     Threads(usize, String),
-    /// A signal (SIGINT, SIGTERM) stopped the run between two steps; the
-    /// summary (status `interrupted`), the history and a final snapshot of
-    /// that state were written.
-    #[error("interrupted by {signal} at step {step}, t = {time:.6e}\n  the summary of the interrupted run is in {summary_path}")]
+    /// A checkpoint could not be resumed.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// A signal (SIGINT, SIGTERM) stopped the run between two steps; a
+    /// checkpoint, the summary (status `interrupted`), the history and a
+    /// final snapshot of that state were written.
+    #[error("interrupted by {signal} at step {step}, t = {time:.6e}\n  the summary of the interrupted run is in {summary_path}\n  continue it with: {resume}")]
     Interrupted {
+        /// How to continue.
+        resume: String,
         /// `SIGINT` or `SIGTERM`.
         signal: String,
+        /// Steps completed.
+        step: u64,
+        /// Simulated time reached.
+        time: f64,
+        /// Where the summary went.
+        summary_path: String,
+    },
+    /// The run stopped where `--stop-after` asked, with a checkpoint: not
+    /// a failure, but not the end either (exit code 75, "try again").
+    #[error("stopped as asked (--stop-after) at step {step}, t = {time:.6e}\n  the summary of the stopped run is in {summary_path}\n  continue it with: {resume}")]
+    Stopped {
+        /// Whether the state reached was checkpointed (else the exit code
+        /// is 1: trying again would not continue from here).
+        checkpointed: bool,
+        /// How to continue.
+        resume: String,
         /// Steps completed.
         step: u64,
         /// Simulated time reached.
@@ -87,12 +117,16 @@ pub enum RunError {
 
 impl RunError {
     /// The exit code a command line should end with: 128 + the signal
-    /// number for an interrupted run (130 for SIGINT, 143 for SIGTERM), 1
-    /// otherwise.
+    /// number for an interrupted run (130 for SIGINT, 143 for SIGTERM), 75
+    /// (EX_TEMPFAIL) for a run stopped by `--stop-after` with its
+    /// checkpoint written, 1 otherwise.
     pub fn exit_code(&self) -> u8 {
         match self {
             RunError::Interrupted { signal, .. } if signal == "SIGTERM" => 143,
             RunError::Interrupted { .. } => 130,
+            RunError::Stopped {
+                checkpointed: true, ..
+            } => 75,
             _ => 1,
         }
     }
@@ -230,6 +264,13 @@ pub struct Summary {
     /// The magnetic field's record (magnetic scenes only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub magnetic: Option<MagneticSummary>,
+    /// The last checkpoint written, or the one this leg resumed from if it
+    /// wrote none (`flipmhd resume` continues from it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checkpoint: Option<CheckpointNote>,
+    /// The checkpoints this run was resumed from, in order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub resumed_from: Vec<CheckpointNote>,
 }
 
 /// Energy by kind.
@@ -349,7 +390,7 @@ fn is_run_output(name: &str) -> bool {
     };
     matches!(
         name,
-        "summary.json" | "history.csv" | "fields.pvd" | "particles.pvd"
+        "summary.json" | "history.csv" | "fields.pvd" | "particles.pvd" | checkpoint::FILE_NAME
     ) || snapshot_of(&["fields"], ".vti")
         || snapshot_of(&["particles"], ".vtp")
         || snapshot_of(crate::scenario::PICTURE_FIELDS, ".png")
@@ -379,7 +420,7 @@ pub fn check_output_dir(dir: &Path, overwrite: bool) -> Result<(), OutputError> 
         return Ok(());
     }
     let summary = dir.join("summary.json");
-    let what = match std::fs::read_to_string(&summary) {
+    let mut what = match std::fs::read_to_string(&summary) {
         Ok(t) => {
             let status = serde_json::from_str::<serde_json::Value>(&t)
                 .ok()
@@ -393,6 +434,13 @@ pub fn check_output_dir(dir: &Path, overwrite: bool) -> Result<(), OutputError> 
             files[0].file_name().unwrap_or_default().to_string_lossy()
         ),
     };
+    let ck = checkpoint::path_in(dir);
+    if ck.is_file() && !what.contains("`completed`") {
+        what.push_str(&format!(
+            "; it has a checkpoint: `flipmhd resume {}` continues it",
+            ck.display()
+        ));
+    }
     Err(OutputError::Occupied {
         dir: dir.display().to_string(),
         what,
@@ -423,6 +471,7 @@ pub fn prepare_output_dir(dir: &Path) -> Result<(), OutputError> {
 }
 
 /// Writes the snapshot files of the current state.
+#[derive(Debug)]
 struct Snapshots {
     dir: PathBuf,
     count: usize,
@@ -433,6 +482,16 @@ struct Snapshots {
 }
 
 impl Snapshots {
+    fn new(dir: &Path) -> Snapshots {
+        Snapshots {
+            dir: dir.to_path_buf(),
+            count: 0,
+            last_time: None,
+            fields: PvdCollection::new(),
+            particles: PvdCollection::new(),
+        }
+    }
+
     fn write(&mut self, sim: &Simulation, scn: &Scenario) -> Result<(), OutputError> {
         let out = &scn.output;
         let g = &sim.grid;
@@ -596,15 +655,21 @@ fn plugin_configs(scn: &Scenario) -> BTreeMap<String, serde_json::Value> {
 
 /// Runs a loaded scenario to its end time and writes its outputs.
 pub fn run(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunError> {
-    match opts.threads {
-        Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build()
-                .map_err(|e| RunError::Threads(n, e.to_string()))?;
-            pool.install(|| run_inner(loaded, opts))
-        }
-        None => run_inner(loaded, opts),
+    with_threads(opts.threads, || run_inner(loaded, opts))
+}
+
+/// Runs `f` on a pool of `threads` workers (`None`: rayon's global pool).
+fn with_threads(
+    threads: Option<usize>,
+    f: impl FnOnce() -> Result<Summary, RunError> + Send,
+) -> Result<Summary, RunError> {
+    match threads {
+        Some(n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| RunError::Threads(n, e.to_string()))?
+            .install(f),
+        None => f(),
     }
 }
 
@@ -618,39 +683,524 @@ pub fn run_to_summary(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summ
     }
 }
 
+/// A checkpoint a run wrote or resumed from (in `summary.json`).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CheckpointNote {
+    /// The file (resume with `flipmhd resume FILE`).
+    pub file: String,
+    /// Steps completed at the checkpoint.
+    pub step: u64,
+    /// Simulated time at the checkpoint.
+    pub time: f64,
+    /// Why it was written (`every 100 steps`, `SIGINT`, ...).
+    pub reason: String,
+}
+
+/// What the run loop keeps between steps besides the simulation: the
+/// records that end in `history.csv`, the snapshot series and
+/// `summary.json`. A checkpoint saves them in its `run` section.
+struct Records {
+    initial: Totals,
+    particles_initial: usize,
+    minima: GridMinima,
+    rows: Vec<HistoryRow>,
+    snaps: Snapshots,
+    step_seconds: f64,
+    particle_steps: f64,
+    next_out: f64,
+    /// Wall seconds of the earlier legs of a resumed run.
+    wall_before: f64,
+    resumed_from: Vec<CheckpointNote>,
+    /// The last checkpoint written (or resumed from).
+    checkpoint: Option<CheckpointNote>,
+    /// Warnings raised while the run went (a checkpoint that could not be
+    /// written); the summary adds those of the end.
+    warnings: Vec<String>,
+}
+
+const HISTORY_FLOATS: usize = 12;
+
+impl Records {
+    fn fresh(sim: &Simulation, scn: &Scenario, dir: &Path) -> Records {
+        let out = &scn.output;
+        Records {
+            initial: totals(sim),
+            particles_initial: sim.particles.len(),
+            minima: grid_minima(sim),
+            rows: Vec::new(),
+            snaps: Snapshots::new(dir),
+            step_seconds: 0.0,
+            particle_steps: 0.0,
+            next_out: if out.every > 0.0 {
+                out.every.min(scn.time.t_end)
+            } else {
+                scn.time.t_end
+            },
+            wall_before: 0.0,
+            resumed_from: Vec::new(),
+            checkpoint: None,
+            warnings: Vec::new(),
+        }
+    }
+
+    fn save(&self, wall: f64) -> StateSection {
+        let mut s = StateSection::new();
+        s.put_f64s("initial_totals", &self.initial.to_array());
+        s.put_u64("particles_initial", self.particles_initial as u64);
+        let m = &self.minima;
+        s.put_f64s("minima", &[m.density, m.pressure]);
+        s.put_f64s("min_cell_fill", m.cell_fill.as_slice());
+        s.put_u64s(
+            "history_step",
+            &self.rows.iter().map(|r| r.step).collect::<Vec<_>>(),
+        );
+        let mut h = Vec::with_capacity(HISTORY_FLOATS * self.rows.len());
+        let mut div = Vec::new();
+        for r in &self.rows {
+            h.extend([r.time, r.dt]);
+            h.extend(r.totals.to_array());
+            h.extend([r.energy_rel, r.min_density, r.min_pressure, r.wall]);
+            if let Some(d) = r.div_b {
+                div.extend([d.max_rel, d.l2_rel]);
+            }
+        }
+        s.put_f64s("history", &h);
+        s.put_f64s("history_div_b", &div);
+        s.put_u64("snapshots", self.snaps.count as u64);
+        s.put_f64s("snapshot_last_time", self.snaps.last_time.as_slice());
+        for (name, pvd) in [
+            ("fields", &self.snaps.fields),
+            ("particles", &self.snaps.particles),
+        ] {
+            let (mut times, mut files, mut parts) = (Vec::new(), Vec::new(), Vec::new());
+            for (t, f, p) in pvd.entries() {
+                times.push(t);
+                files.push(f);
+                parts.push(p as u64);
+            }
+            s.put_f64s(&format!("pvd_{name}_time"), &times);
+            s.put_text(&format!("pvd_{name}_file"), &files.join("\n"));
+            s.put_u64s(&format!("pvd_{name}_part"), &parts);
+        }
+        s.put_f64("step_seconds", self.step_seconds);
+        s.put_f64("particle_steps", self.particle_steps);
+        s.put_f64("next_out", self.next_out);
+        s.put_f64("wall_seconds", wall);
+        let r = &self.resumed_from;
+        s.put_text(
+            "resumed_from_file",
+            &r.iter()
+                .map(|c| c.file.as_str())
+                .collect::<Vec<_>>()
+                .join("\n"),
+        );
+        s.put_text(
+            "warnings",
+            &serde_json::to_string(&self.warnings).expect("strings serialise"),
+        );
+        s.put_u64s(
+            "resumed_from_step",
+            &r.iter().map(|c| c.step).collect::<Vec<_>>(),
+        );
+        s.put_f64s(
+            "resumed_from_time",
+            &r.iter().map(|c| c.time).collect::<Vec<_>>(),
+        );
+        s.put_text(
+            "resumed_from_reason",
+            &r.iter()
+                .map(|c| c.reason.as_str())
+                .collect::<Vec<_>>()
+                .join("\n"),
+        );
+        s
+    }
+
+    fn load(s: &StateSection, dir: &Path, magnetic: bool) -> Result<Records, StateError> {
+        let lines = |name: &str, n: usize| -> Result<Vec<String>, StateError> {
+            let text = s.text(name)?;
+            let v: Vec<String> = if n == 0 {
+                Vec::new()
+            } else {
+                text.split('\n').map(String::from).collect()
+            };
+            if v.len() != n {
+                return Err(StateError::new(
+                    name,
+                    format!("has {} lines where {n} are listed", v.len()),
+                ));
+            }
+            Ok(v)
+        };
+        let initial = Totals::from_array(
+            s.f64s_of_len("initial_totals", 6)?
+                .try_into()
+                .expect("six values"),
+        );
+        let m = s.f64s_of_len("minima", 2)?;
+        let minima = GridMinima {
+            density: m[0],
+            pressure: m[1],
+            cell_fill: s.f64s("min_cell_fill")?.first().copied(),
+        };
+        let steps = s.u64s("history_step")?;
+        let h = s.f64s_of_len("history", HISTORY_FLOATS * steps.len())?;
+        let div = s.f64s_of_len("history_div_b", if magnetic { 2 * steps.len() } else { 0 })?;
+        let rows = steps
+            .iter()
+            .zip(h.chunks_exact(HISTORY_FLOATS))
+            .enumerate()
+            .map(|(k, (&step, r))| HistoryRow {
+                step,
+                time: r[0],
+                dt: r[1],
+                totals: Totals::from_array(r[2..8].try_into().expect("six values")),
+                energy_rel: r[8],
+                min_density: r[9],
+                min_pressure: r[10],
+                wall: r[11],
+                div_b: magnetic.then(|| crate::mhd::DivergenceMeasure {
+                    max_rel: div[2 * k],
+                    l2_rel: div[2 * k + 1],
+                }),
+            })
+            .collect();
+        let mut snaps = Snapshots::new(dir);
+        snaps.count = s.u64("snapshots")? as usize;
+        snaps.last_time = s.f64s("snapshot_last_time")?.first().copied();
+        for (name, pvd) in [
+            ("fields", &mut snaps.fields),
+            ("particles", &mut snaps.particles),
+        ] {
+            let times = s.f64s(&format!("pvd_{name}_time"))?;
+            let files = lines(&format!("pvd_{name}_file"), times.len())?;
+            let parts = s.u64s(&format!("pvd_{name}_part"))?;
+            if parts.len() != times.len() {
+                return Err(StateError::new(
+                    format!("pvd_{name}_part"),
+                    format!(
+                        "has {} values where {} are listed",
+                        parts.len(),
+                        times.len()
+                    ),
+                ));
+            }
+            for ((t, f), p) in times.iter().zip(&files).zip(parts) {
+                pvd.push(*t, f, *p as usize);
+            }
+        }
+        let r_steps = s.u64s("resumed_from_step")?;
+        let n = r_steps.len();
+        let resumed_from = lines("resumed_from_file", n)?
+            .into_iter()
+            .zip(r_steps)
+            .zip(s.f64s_of_len("resumed_from_time", n)?)
+            .zip(lines("resumed_from_reason", n)?)
+            .map(|(((file, &step), &time), reason)| CheckpointNote {
+                file,
+                step,
+                time,
+                reason,
+            })
+            .collect();
+        Ok(Records {
+            initial,
+            particles_initial: s.u64("particles_initial")? as usize,
+            minima,
+            rows,
+            snaps,
+            step_seconds: s.f64("step_seconds")?,
+            particle_steps: s.f64("particle_steps")?,
+            next_out: s.f64("next_out")?,
+            wall_before: s.f64("wall_seconds")?,
+            resumed_from,
+            checkpoint: None,
+            warnings: serde_json::from_str(s.text("warnings")?)
+                .map_err(|e| StateError::new("warnings", format!("is not a list of texts: {e}")))?,
+        })
+    }
+}
+
 fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunError> {
     let scn = &loaded.scenario;
     // Refused before any work, and before anything is written.
     check_output_dir(&opts.out_dir, opts.overwrite)?;
     let mut sim = Simulation::new(scn)?;
     prepare_output_dir(&opts.out_dir)?;
-    // Mark the directory as holding a run in progress, so that a crash or a
-    // failed write never leaves an earlier run's summary claiming completion.
-    let summary_path = opts.out_dir.join("summary.json");
-    let running = serde_json::json!({"scenario": scn.name, "status": "running"});
-    write_atomic(&summary_path, running.to_string().as_bytes()).map_err(io_err(&summary_path))?;
+    mark_running(&opts.out_dir, &scn.name)?;
     if opts.overwrite {
         clear_earlier_run(&opts.out_dir)?;
     }
-    let threads = rayon::current_num_threads();
-    let initial = totals(&sim);
-    let particles_initial = sim.particles.len();
-    let t_end = scn.time.t_end;
-    let out = &scn.output;
-    let mut snaps = Snapshots {
-        dir: opts.out_dir.clone(),
-        count: 0,
-        last_time: None,
-        fields: PvdCollection::new(),
-        particles: PvdCollection::new(),
-    };
-    let mut minima = grid_minima(&sim);
-    let mut rows = Vec::new();
+    let mut rec = Records::fresh(&sim, scn, &opts.out_dir);
     let started = Instant::now();
     sim.observe();
     if opts.snapshots {
-        snaps.write(&sim, scn)?;
+        rec.snaps.write(&sim, scn)?;
     }
+    drive(loaded, opts, sim, rec, started)
+}
+
+/// Marks the directory as holding a run in progress, so that a crash or a
+/// failed write never leaves an earlier run's summary claiming completion.
+fn mark_running(dir: &Path, name: &str) -> Result<(), OutputError> {
+    let path = dir.join("summary.json");
+    let running = serde_json::json!({"scenario": name, "status": "running"});
+    write_atomic(&path, running.to_string().as_bytes()).map_err(io_err(&path))
+}
+
+/// How to resume.
+#[derive(Debug, Clone, Default)]
+pub struct ResumeOptions {
+    /// Worker threads (`None`: one per core).
+    pub threads: Option<usize>,
+    /// Show a progress bar when stderr is a terminal.
+    pub progress: bool,
+    /// Checkpoint cadence from now on (`None`: the interrupted run's).
+    pub checkpoint_every: Option<Interval>,
+    /// Stop again, with a checkpoint (see [`RunOptions::stop_after`]: steps
+    /// and wall seconds count from this invocation, a time is absolute).
+    pub stop_after: Option<Interval>,
+    /// Resume even where the directory's summary says the run completed
+    /// (its outputs after the checkpoint are then replaced).
+    pub overwrite: bool,
+    /// Accept a checkpoint written by another build of this version.
+    pub allow_other_build: bool,
+}
+
+/// Continues a run from a checkpoint (or from the checkpoint in a run's
+/// directory), in the directory that holds it. The outputs end as those of
+/// an uninterrupted run: the same snapshots, history and summary, bit for
+/// bit, except for wall times and the record of the resumption.
+pub fn resume(checkpoint: &Path, opts: &ResumeOptions) -> Result<Summary, RunError> {
+    with_threads(opts.threads, || resume_inner(checkpoint, opts))
+}
+
+fn resume_inner(given: &Path, opts: &ResumeOptions) -> Result<Summary, RunError> {
+    let path = if given.is_dir() {
+        checkpoint::path_in(given)
+    } else {
+        given.to_path_buf()
+    };
+    let ck = Checkpoint::read(&path)?;
+    ck.check_origin(&path, opts.allow_other_build)?;
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let h = &ck.header;
+    check_resume_dir(&dir, h, opts.overwrite)?;
+    let text = serde_json::to_string_pretty(&h.scenario).expect("JSON value serialises");
+    let origin = format!("{} (its scenario)", path.display());
+    let mut loaded = Scenario::from_text(&text, &origin, &[])?;
+    loaded.overrides = h.overrides.clone();
+    let mut sim = Simulation::new(&loaded.scenario)?;
+    let state_err = |section: &str, error: StateError| CheckpointError::State {
+        path: path.display().to_string(),
+        section: section.into(),
+        error,
+    };
+    let known = sim.state_sections();
+    if let Some(extra) = ck
+        .sections
+        .keys()
+        .find(|k| *k != "run" && !known.contains(&k.as_str()))
+    {
+        // E.g. a magnetic strategy's state in a scene that has none.
+        return Err(state_err(
+            extra,
+            StateError::new("(section)", "belongs to no component of this scenario"),
+        )
+        .into());
+    }
+    sim.load_state(&ck.sections)
+        .map_err(|(section, error)| state_err(&section, error))?;
+    // The header's summary of the state must be the state's.
+    if loaded.scenario.name != h.scenario_name {
+        return Err(state_err(
+            "header",
+            StateError::new(
+                "scenario_name",
+                format!(
+                    "is `{}` but the scenario it holds is `{}`",
+                    h.scenario_name, loaded.scenario.name
+                ),
+            ),
+        )
+        .into());
+    }
+    if sim.step != h.step || sim.time.to_bits() != h.time.to_bits() {
+        return Err(state_err(
+            "simulation",
+            StateError::new(
+                "step",
+                format!(
+                    "the state is at step {}, t = {:e}; the header says step {}, t = {:e}",
+                    sim.step, sim.time, h.step, h.time
+                ),
+            ),
+        )
+        .into());
+    }
+    let mut rec = Records::load(
+        ck.section(&path, "run")?,
+        &dir,
+        sim.magnetic_record.is_some(),
+    )
+    .map_err(|e| state_err("run", e))?;
+    let note = CheckpointNote {
+        file: path.display().to_string(),
+        step: h.step,
+        time: h.time,
+        reason: h.reason.clone(),
+    };
+    rec.resumed_from.push(note.clone());
+    rec.checkpoint = Some(note);
+    let every = match (&opts.checkpoint_every, &h.checkpoint_every) {
+        (Some(c), _) => Some(*c),
+        (None, Some(spec)) => Some(Interval::parse("--checkpoint-every", spec).map_err(|e| {
+            CheckpointError::Damaged {
+                path: path.display().to_string(),
+                reason: format!("its header's checkpoint interval: {e}"),
+            }
+        })?),
+        (None, None) => None,
+    };
+    // Everything is checked: from here on the directory is written.
+    let started = Instant::now();
+    prepare_output_dir(&dir)?;
+    mark_running(&dir, &loaded.scenario.name)?;
+    remove_stale_temporaries(&dir)?;
+    let run_opts = RunOptions {
+        out_dir: dir,
+        threads: opts.threads,
+        progress: opts.progress,
+        snapshots: h.snapshots,
+        overwrite: false,
+        checkpoint_every: every,
+        stop_after: opts.stop_after,
+    };
+    drive(&loaded, &run_opts, sim, rec, started)
+}
+
+/// Removes the temporary files of atomic writes that a killed process left
+/// (a checkpoint's can be tens of MB), so the directory ends as an
+/// uninterrupted run's. Only names of the form `write_atomic` uses for a
+/// run's own files are touched.
+fn remove_stale_temporaries(dir: &Path) -> Result<(), OutputError> {
+    for f in run_files(dir)? {
+        let name = f.file_name().unwrap_or_default().to_string_lossy();
+        if name.starts_with('.') && name.ends_with(".tmp") {
+            std::fs::remove_file(&f).map_err(io_err(&f))?;
+        }
+    }
+    Ok(())
+}
+
+/// Refuses to resume into a directory that holds another scenario's run,
+/// or (unless `overwrite`) a run that completed.
+fn check_resume_dir(dir: &Path, h: &checkpoint::Header, overwrite: bool) -> Result<(), RunError> {
+    let Ok(text) = std::fs::read_to_string(dir.join("summary.json")) else {
+        return Ok(());
+    };
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+    let err = |problem: String, fix: String| {
+        RunError::Checkpoint(CheckpointError::Directory {
+            dir: dir.display().to_string(),
+            problem,
+            fix,
+        })
+    };
+    match v["scenario"].as_str() {
+        Some(name) if name != h.scenario_name => {
+            return Err(err(
+                format!(
+                    "it holds a run of scenario `{name}`, and the checkpoint is of `{}`",
+                    h.scenario_name
+                ),
+                "resume in the directory the checkpoint was written in, or copy the checkpoint alone into an empty directory".into(),
+            ))
+        }
+        _ => {}
+    }
+    if v["status"].as_str() == Some("completed") && !overwrite {
+        return Err(err(
+            "its summary.json says the run completed: there is nothing to resume".into(),
+            format!(
+                "pass --overwrite to run it again from the checkpoint (step {}, t = {:.6e}), replacing its outputs from there on",
+                h.step, h.time
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Writes a checkpoint of the current state; returns its note, or a
+/// warning when it could not be written (the run goes on: a checkpoint is
+/// insurance, not a result).
+fn write_checkpoint(
+    loaded: &LoadedScenario,
+    opts: &RunOptions,
+    sim: &mut Simulation,
+    rec: &Records,
+    wall: f64,
+    reason: String,
+) -> Result<CheckpointNote, String> {
+    let path = checkpoint::path_in(&opts.out_dir);
+    let scn = &loaded.scenario;
+    let (step, time) = (sim.step, sim.time);
+    let fail = |why: String| {
+        format!(
+            "the checkpoint at step {step}, t = {time:.6e} ({reason}) could not be written to {}: {why}",
+            path.display()
+        )
+    };
+    let mut sections = sim.save_state().map_err(|e| fail(e.to_string()))?;
+    sections.insert("run".into(), rec.save(wall));
+    let ck = Checkpoint {
+        header: checkpoint::Header {
+            format: checkpoint::FORMAT,
+            flipmhd_version: env!("CARGO_PKG_VERSION").into(),
+            build: crate::build::build_id(),
+            scenario_name: scn.name.clone(),
+            scenario: loaded.json.clone(),
+            overrides: loaded.overrides.clone(),
+            snapshots: opts.snapshots,
+            checkpoint_every: opts.checkpoint_every.map(|c| c.spec()),
+            step: sim.step,
+            time: sim.time,
+            t_end: scn.time.t_end,
+            reason: reason.clone(),
+        },
+        sections,
+    };
+    ck.write(&path).map_err(|e| fail(e.to_string()))?;
+    Ok(CheckpointNote {
+        file: path.display().to_string(),
+        step: sim.step,
+        time: sim.time,
+        reason,
+    })
+}
+
+/// Why the loop stopped before the end time.
+enum Halt {
+    Signal(&'static str),
+    Asked(Interval),
+}
+
+/// The time loop, from wherever `sim` and `rec` stand, and the final outputs.
+fn drive(
+    loaded: &LoadedScenario,
+    opts: &RunOptions,
+    mut sim: Simulation,
+    mut rec: Records,
+    started: Instant,
+) -> Result<Summary, RunError> {
+    let scn = &loaded.scenario;
+    let threads = rayon::current_num_threads();
+    let t_end = scn.time.t_end;
+    let out = &scn.output;
+    let wall = |rec: &Records| rec.wall_before + started.elapsed().as_secs_f64();
     let bar = if opts.progress && std::io::stderr().is_terminal() {
         let b = indicatif::ProgressBar::new(1000);
         b.set_style(
@@ -663,17 +1213,11 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     } else {
         indicatif::ProgressBar::hidden()
     };
-    let mut step_seconds = 0.0;
-    let mut particle_steps = 0.0;
     let eps = 1e-12 * t_end;
-    let mut next_out = if out.every > 0.0 {
-        out.every.min(t_end)
-    } else {
-        t_end
-    };
     let mut failure: Option<SimulationError> = None;
     let signals = Signals::catch();
-    let mut interrupted: Option<&'static str> = None;
+    let mut halt: Option<Halt> = None;
+    let (leg_start_step, mut last_checkpoint) = (sim.step, Instant::now());
     // The particles before the step under way (outside the step's timing).
     struct Good {
         particles: crate::particles::Particles,
@@ -687,7 +1231,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     });
     while t_end - sim.time > eps {
         if let Some(s) = signals.caught() {
-            interrupted = Some(s);
+            halt = Some(Halt::Signal(s));
             break;
         }
         if sim.step >= scn.time.max_steps {
@@ -706,14 +1250,15 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             g.particles.clone_from(&sim.particles);
             (g.step, g.time) = (sim.step, sim.time);
         }
+        let time_before = sim.time;
         let t0 = Instant::now();
         // The next step's projection (steps 1, 2), done now so that the
         // observation, the minima and the history see the current state; the
         // next step reuses it.
         let result = sim
-            .step(next_out)
+            .step(rec.next_out)
             .and_then(|dt| sim.refresh_grid().map(|()| dt));
-        step_seconds += t0.elapsed().as_secs_f64();
+        rec.step_seconds += t0.elapsed().as_secs_f64();
         let dt = match result {
             Ok(dt) => dt,
             Err(e) => {
@@ -721,14 +1266,15 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
                 break;
             }
         };
-        particle_steps += n;
+        rec.particle_steps += n;
         let now = grid_minima(&sim);
-        minima = minima.min(now);
+        rec.minima = rec.minima.min(now);
         sim.observe();
         let done = t_end - sim.time <= eps;
-        if sim.step % out.history_every == 0 || done {
+        if sim.step.is_multiple_of(out.history_every) || done {
             let t = totals(&sim);
-            rows.push(HistoryRow {
+            let initial = rec.initial;
+            rec.rows.push(HistoryRow {
                 step: sim.step,
                 time: sim.time,
                 dt,
@@ -739,32 +1285,75 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
                     / initial.energy(),
                 min_density: now.density,
                 min_pressure: now.pressure,
-                wall: started.elapsed().as_secs_f64(),
+                wall: wall(&rec),
                 div_b: sim.magnetic_record.map(|r| r.latest),
             });
         }
-        if next_out - sim.time <= eps {
+        if rec.next_out - sim.time <= eps {
             if let Err(e) = sim.refresh_grid() {
                 failure = Some(e);
                 break;
             }
-            minima = minima.min(grid_minima(&sim));
+            rec.minima = rec.minima.min(grid_minima(&sim));
             if opts.snapshots {
-                snaps.write(&sim, scn)?;
+                rec.snaps.write(&sim, scn)?;
             }
             let path = opts.out_dir.join("history.csv");
-            write_atomic(&path, history_csv(&rows).as_bytes()).map_err(io_err(&path))?;
-            next_out = if out.every > 0.0 {
-                (next_out + out.every).min(t_end)
+            write_atomic(&path, history_csv(&rec.rows).as_bytes()).map_err(io_err(&path))?;
+            rec.next_out = if out.every > 0.0 {
+                (rec.next_out + out.every).min(t_end)
             } else {
                 t_end
             };
         }
         bar.set_position((1000.0 * sim.time / t_end) as u64);
         bar.set_message(format!("step {} t = {:.4e}", sim.step, sim.time));
+        if done {
+            break;
+        }
+        let stop = opts.stop_after.filter(|s| {
+            s.reached(
+                sim.step - leg_start_step,
+                sim.time,
+                started.elapsed().as_secs_f64(),
+            )
+        });
+        if let Some(stop) = stop {
+            // The stop writes its own checkpoint of this state.
+            halt = Some(Halt::Asked(stop));
+            break;
+        }
+        if let Some(every) = opts.checkpoint_every {
+            let since = last_checkpoint.elapsed().as_secs_f64();
+            if every.due(sim.step, time_before, sim.time, since) {
+                let w = wall(&rec);
+                match write_checkpoint(loaded, opts, &mut sim, &rec, w, every.reason()) {
+                    Ok(note) => rec.checkpoint = Some(note),
+                    Err(w) => rec.warnings.push(w),
+                }
+                last_checkpoint = Instant::now();
+            }
+        }
     }
     bar.finish_and_clear();
     drop(signals);
+    // A run stopped between two steps (a signal, --stop-after) ends with a
+    // checkpoint of the state reached, so `flipmhd resume` continues it.
+    let mut final_checkpoint = false;
+    if let (Some(h), None) = (&halt, &failure) {
+        let reason = match h {
+            Halt::Signal(s) => s.to_string(),
+            Halt::Asked(i) => format!("--stop-after {}", i.spec()),
+        };
+        let w = wall(&rec);
+        match write_checkpoint(loaded, opts, &mut sim, &rec, w, reason) {
+            Ok(note) => {
+                rec.checkpoint = Some(note);
+                final_checkpoint = true;
+            }
+            Err(w) => rec.warnings.push(w),
+        }
+    }
     // A failed run ends with the last good state: the particles from before
     // the failing step, projected again, as its final snapshot.
     let mut last_good: Option<String> = None;
@@ -772,8 +1361,8 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
         sim.replace_particles(g.particles);
         (sim.step, sim.time) = (g.step, g.time);
         if sim.refresh_grid().is_ok() {
-            snaps.write(&sim, scn)?;
-            let k = snaps.count - 1;
+            rec.snaps.write(&sim, scn)?;
+            let k = rec.snaps.count - 1;
             last_good = Some(format!(
                 "the last good state (step {}, t = {:.6e}, before the failing step) is the last snapshot, number {k} ({}, {}){}",
                 g.step,
@@ -790,29 +1379,35 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     }
     if failure.is_none() {
         match sim.refresh_grid() {
-            Ok(()) => minima = minima.min(grid_minima(&sim)),
+            Ok(()) => rec.minima = rec.minima.min(grid_minima(&sim)),
             Err(e) => failure = Some(e),
         }
     }
-    // An interrupted run ends on a complete step: its state is written as
-    // the last snapshot (unless that time was just written).
-    if interrupted.is_some()
+    // A stopped run ends on a complete step: its state is written as the
+    // last snapshot (unless that time was just written). The checkpoint
+    // above was taken first, so a resumed run numbers its snapshots as an
+    // uninterrupted one would (and overwrites this one).
+    if halt.is_some()
         && failure.is_none()
         && opts.snapshots
-        && snaps.last_time.is_none_or(|t| t < sim.time)
+        && rec.snaps.last_time.is_none_or(|t| t < sim.time)
     {
-        snaps.write(&sim, scn)?;
+        rec.snaps.write(&sim, scn)?;
     }
-    let errors = if failure.is_none() && interrupted.is_none() {
+    let complete = failure.is_none() && halt.is_none();
+    // Warnings of every leg: the earlier legs' come with the checkpoint.
+    let mut warnings = rec.warnings.clone();
+    let errors = if complete {
         sim.problem_errors()
     } else {
         BTreeMap::new()
     };
-    let mut warnings: Vec<String> = errors
-        .iter()
-        .filter(|(_, v)| !v.is_finite())
-        .map(|(k, v)| format!("error measure `{k}` is {v}: the problem could not compute it (for a fitted rate, check that its fit_window and fit_growth are reached within the run)"))
-        .collect();
+    warnings.extend(
+        errors
+            .iter()
+            .filter(|(_, v)| !v.is_finite())
+            .map(|(k, v)| format!("error measure `{k}` is {v}: the problem could not compute it (for a fitted rate, check that its fit_window and fit_growth are reached within the run)")),
+    );
     let counters = sim.magnetic_counters();
     if let Some(&n) = counters.get("remaps_from_last_field") {
         if n > 0.0 {
@@ -823,15 +1418,15 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     if sim.magnetic_record.is_some() && sim.open_boundaries {
         warnings.push("energy_rel does not account the Poynting flux through outflow sides (nor the Lorentz force's work there): in this magnetic scene it is not a conservation check".into());
     }
+    let step_seconds = rec.step_seconds;
     let summary = Summary {
         warnings,
         scenario: scn.name.clone(),
-        status: if failure.is_some() {
-            "failed"
-        } else if interrupted.is_some() {
-            "interrupted"
-        } else {
-            "completed"
+        status: match (&failure, &halt) {
+            (Some(_), _) => "failed",
+            (None, Some(Halt::Signal(_))) => "interrupted",
+            (None, Some(Halt::Asked(_))) => "stopped",
+            (None, None) => "completed",
         }
         .into(),
         failure: failure.as_ref().map(|e| e.to_string()),
@@ -840,19 +1435,19 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
         steps: sim.step,
         t_end,
         time: sim.time,
-        wall_seconds: started.elapsed().as_secs_f64(),
+        wall_seconds: wall(&rec),
         step_seconds,
         particles: sim.particles.len(),
-        particles_initial,
+        particles_initial: rec.particles_initial,
         cells: sim.grid.cells(),
         threads,
-        particle_steps_per_second: particle_steps / step_seconds.max(1e-12),
+        particle_steps_per_second: rec.particle_steps / step_seconds.max(1e-12),
         cell_steps_per_second: sim.step as f64 * sim.grid.cells() as f64 / step_seconds.max(1e-12),
-        conservation: conservation(&sim, &initial),
+        conservation: conservation(&sim, &rec.initial),
         health: Health {
-            min_density: minima.density,
-            min_pressure: minima.pressure,
-            min_cell_fill: minima.cell_fill,
+            min_density: rec.minima.density,
+            min_pressure: rec.minima.pressure,
+            min_cell_fill: rec.minima.cell_fill,
             floors_used: sim.floor_counts.total(),
             floors: sim.floor_counts,
             limiters_used: sim.limiter_uses(),
@@ -883,27 +1478,45 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
             },
             counters: sim.magnetic_counters(),
         }),
+        checkpoint: rec.checkpoint.clone(),
+        resumed_from: rec.resumed_from.clone(),
     };
     let hist = opts.out_dir.join("history.csv");
-    write_atomic(&hist, history_csv(&rows).as_bytes()).map_err(io_err(&hist))?;
+    write_atomic(&hist, history_csv(&rec.rows).as_bytes()).map_err(io_err(&hist))?;
     let path = opts.out_dir.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).expect("summary serialises");
     write_atomic(&path, text.as_bytes()).map_err(io_err(&path))?;
-    if let (Some(signal), None) = (interrupted, &failure) {
-        return Err(RunError::Interrupted {
-            signal: signal.into(),
-            step: sim.step,
-            time: sim.time,
-            summary_path: path.display().to_string(),
-        });
+    let resume_with = |c: &Option<CheckpointNote>| {
+        match c {
+        Some(c) if final_checkpoint => format!("flipmhd resume {}", c.file),
+        Some(c) => format!(
+            "flipmhd resume {} (the state reached could not be checkpointed, see the summary's warnings: this earlier checkpoint, of step {}, repeats the steps after it)",
+            c.file, c.step
+        ),
+        None => "nothing: no checkpoint could be written (see the summary's warnings)".into(),
     }
-    match failure {
-        None => Ok(summary),
-        Some(error) => Err(RunError::Simulation {
+    };
+    match (failure, halt) {
+        (Some(error), _) => Err(RunError::Simulation {
             error: Box::new(error),
             summary_path: path.display().to_string(),
             summary: Box::new(summary),
         }),
+        (None, Some(Halt::Signal(signal))) => Err(RunError::Interrupted {
+            signal: signal.into(),
+            step: sim.step,
+            time: sim.time,
+            summary_path: path.display().to_string(),
+            resume: resume_with(&rec.checkpoint),
+        }),
+        (None, Some(Halt::Asked(_))) => Err(RunError::Stopped {
+            checkpointed: final_checkpoint,
+            step: sim.step,
+            time: sim.time,
+            summary_path: path.display().to_string(),
+            resume: resume_with(&rec.checkpoint),
+        }),
+        (None, None) => Ok(summary),
     }
 }
 
@@ -925,6 +1538,8 @@ mod tests {
             "fields_12345.vti",
             ".summary.json.4242.0.tmp",
             ".fields_0001.vti.7.3.tmp",
+            "checkpoint.flipmhd",
+            ".checkpoint.flipmhd.12.0.tmp",
         ] {
             assert!(is_run_output(n), "{n}");
         }

@@ -65,6 +65,77 @@ pub struct GridState {
 }
 
 impl GridState {
+    fn fields_mut(&mut self) -> Vec<(&'static str, &mut Vec<f64>)> {
+        let mut out: Vec<(&'static str, &mut Vec<f64>)> = vec![
+            ("node_mass", &mut self.node_mass),
+            ("node_u", &mut self.node_u),
+            ("node_v", &mut self.node_v),
+            ("node_ul", &mut self.node_ul),
+            ("node_vl", &mut self.node_vl),
+            ("node_du", &mut self.node_du),
+            ("node_dv", &mut self.node_dv),
+            ("node_heat", &mut self.node_heat),
+            ("cell_mass", &mut self.cell_mass),
+            ("cell_energy", &mut self.cell_energy),
+            ("rho", &mut self.rho),
+            ("e", &mut self.e),
+            ("p", &mut self.p),
+            ("cell_work_p", &mut self.cell_work_p),
+            ("cell_work_q", &mut self.cell_work_q),
+            ("cell_div", &mut self.cell_div),
+        ];
+        if let Some(v) = self.cell_volume.as_mut() {
+            out.push(("cell_volume", v));
+        }
+        if let Some(b) = self.magnetic.as_mut() {
+            out.push(("magnetic_x", &mut b.x));
+            out.push(("magnetic_y", &mut b.y));
+        }
+        out
+    }
+
+    /// Saves every field bit for bit into a checkpoint section.
+    pub fn save(&self, out: &mut crate::checkpoint::StateSection) {
+        // `fields_mut` lists the fields once; a clone lends it mutably.
+        let mut copy = self.clone();
+        for (name, f) in copy.fields_mut() {
+            out.put_f64s(name, f);
+        }
+        out.put_u64("node_heat_active", u64::from(self.node_heat_active));
+        if let Some(a) = &self.vector_potential {
+            out.put_f64s("vector_potential", a);
+        }
+    }
+
+    /// Replaces every field by the saved one (each must have this grid's size).
+    pub fn load(
+        &mut self,
+        saved: &crate::checkpoint::StateSection,
+    ) -> Result<(), crate::checkpoint::StateError> {
+        for (name, f) in self.fields_mut() {
+            saved.restore_f64s(name, f)?;
+        }
+        self.node_heat_active = saved.u64("node_heat_active")? != 0;
+        // A strategy with a potential has published it when the run was
+        // built: the saved state must have one exactly then.
+        let saved_has = saved.names().any(|n| n == "vector_potential");
+        match (self.vector_potential.as_mut(), saved_has) {
+            (Some(a), true) => saved.restore_f64s("vector_potential", a)?,
+            (None, false) => {}
+            (mine, _) => {
+                return Err(crate::checkpoint::StateError::new(
+                    "vector_potential",
+                    if mine.is_some() {
+                        "is missing, but this run's magnetic strategy keeps one"
+                    } else {
+                        "is saved, but this run's magnetic strategy keeps none"
+                    },
+                ))
+            }
+        }
+        Ok(())
+    }
+
     /// Allocates the fields a scene needs.
     pub fn new(grid: &Grid, with_volume: bool, with_magnetic: bool) -> Self {
         let n = || grid.field(Stagger::Node);

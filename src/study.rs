@@ -399,7 +399,7 @@ impl Plan {
 #[derive(Debug, Serialize, Deserialize)]
 struct Kept {
     fingerprint: String,
-    /// The executable that made it (see [`build_id`]).
+    /// The executable that made it (see [`crate::build::build_id`]).
     build: String,
     row: StudyRow,
 }
@@ -446,34 +446,6 @@ pub struct StudyOutcome {
     pub reused: usize,
     /// Runs made now.
     pub ran: usize,
-}
-
-/// The identity of the running code: a hash of the executable file, so
-/// that any change to the code (a plugin's default, a stored reference, a
-/// fix) makes a study rerun its runs rather than reuse stale ones, while a
-/// rebuild of the same code does not. Computed once per process.
-fn build_id() -> String {
-    static ID: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-    ID.get_or_init(|| {
-        let exe = std::env::current_exe().and_then(std::fs::read);
-        match exe {
-            Ok(bytes) => format!("{:016x}", fnv1a(&bytes)),
-            // Without the executable, nothing can be vouched for: a unique
-            // id, so nothing is reused.
-            Err(_) => format!("unknown-{}", std::process::id()),
-        }
-    })
-    .clone()
-}
-
-/// FNV-1a, 64 bit: a stable fingerprint (not a cryptographic one).
-fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
 }
 
 /// A name safe as a directory name (ASCII letters, digits, `.` and `-`; the
@@ -710,7 +682,7 @@ impl StudySpec {
                     };
                     let fingerprint = format!(
                         "{:016x}",
-                        fnv1a(format!("{version}\n{}", loaded.json).as_bytes())
+                        crate::build::fnv1a(format!("{version}\n{}", loaded.json).as_bytes())
                     );
                     plans.push(Plan {
                         place: RowPlace {
@@ -796,7 +768,7 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
     let (plans, cases) = spec.plans(study_path, &opts.ladder)?;
     crate::run::prepare_output_dir(&opts.out_dir)?;
     // Reuse what an earlier invocation of the same build finished.
-    let build = build_id();
+    let build = crate::build::build_id();
     let mut rows: Vec<Option<StudyRow>> = plans
         .iter()
         .map(|p| {
@@ -879,6 +851,8 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
                     snapshots: false,
                     // A run the study runs (again) is the study's own.
                     overwrite: true,
+                    checkpoint_every: None,
+                    stop_after: None,
                 };
                 let place = plan.place(workers);
                 // A panic inside one run (a bug) is that run's failure, not

@@ -30,14 +30,7 @@ fn snapshot(name: &str, overrides: &[&str]) {
     let s = common::run_scenario(&format!("{name}.json"), overrides);
     let mut v = serde_json::to_value(&s).unwrap();
     let m = v.as_object_mut().unwrap();
-    for timing in [
-        "wall_seconds",
-        "step_seconds",
-        "particle_steps_per_second",
-        "cell_steps_per_second",
-        "phases",
-        "threads",
-    ] {
+    for timing in common::TIMING_KEYS {
         m.remove(timing);
     }
     insta::with_settings!({snapshot_path => "../snapshots", prepend_module_to_snapshot => false}, {

@@ -34,6 +34,7 @@
 //! stress `T = B B − |B|²/2 I` with the same node operator `G`: momentum is
 //! conserved exactly; its work is an exchange with the field, not with the
 //! cells, so it is not part of `boundary_work`.
+use crate::checkpoint::{StateError, StateSection};
 use crate::error::ScenarioError;
 use crate::grid::{Grid, Stagger};
 use crate::plugin::{BuildContext, GridSolver, GridSolverRuntime};
@@ -209,6 +210,18 @@ impl GridSolverRuntime for ExplicitRuntime {
             "viscosity_dropped_cell_steps".to_string(),
             self.viscosity_dropped as f64,
         )])
+    }
+
+    fn save_state(&self, out: &mut StateSection) {
+        // Everything else is work arrays, rewritten by every advance.
+        out.put_u64("limiter_uses", self.limiter_uses);
+        out.put_u64("viscosity_dropped", self.viscosity_dropped);
+    }
+
+    fn load_state(&mut self, saved: &StateSection) -> Result<(), StateError> {
+        self.limiter_uses = saved.u64("limiter_uses")?;
+        self.viscosity_dropped = saved.u64("viscosity_dropped")?;
+        Ok(())
     }
 
     fn boundary_work(&self, grid: &Grid, s: &GridState) -> f64 {

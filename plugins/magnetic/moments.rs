@@ -13,6 +13,7 @@
 //! - `uncleaned` uses `B*` as it is: the baseline that shows what cleaning
 //!   buys.
 
+use crate::checkpoint::{StateError, StateSection};
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::{Grid, Stagger};
 use crate::mhd::{cell_gradient, node_divergence};
@@ -260,6 +261,23 @@ impl MagneticRuntime for MomentRuntime {
             bx[p] = x + dt * (ux[p] * x + uy[p] * y);
             by[p] = y + dt * (vx[p] * x + vy[p] * y);
         }
+        Ok(())
+    }
+
+    fn save_state(&self, out: &mut StateSection) {
+        // The moments themselves are particle columns. The projection's
+        // last potential is the next solve's initial guess.
+        out.put_f64s("phi", &self.phi);
+        out.put_u64("solves", self.solves);
+        out.put_u64("iterations", self.iterations);
+        out.put_f64("worst_residual", self.worst_residual);
+    }
+
+    fn load_state(&mut self, saved: &StateSection) -> Result<(), StateError> {
+        saved.restore_f64s("phi", &mut self.phi)?;
+        self.solves = saved.u64("solves")?;
+        self.iterations = saved.u64("iterations")?;
+        self.worst_residual = saved.f64("worst_residual")?;
         Ok(())
     }
 

@@ -23,6 +23,7 @@
 //! On a wall or outflow side a fixed node outside the marker grid (material
 //! has left) takes the bilinear extrapolation of the nearest edge quadrilateral.
 
+use crate::checkpoint::{StateError, StateSection};
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::{Axis, Grid, Stagger};
 use crate::particles::Particles;
@@ -602,6 +603,53 @@ impl MagneticRuntime for MovingRuntime {
             self.reset(grid);
             self.remaps += 1;
         }
+        Ok(())
+    }
+
+    fn save_state(&self, out: &mut StateSection) {
+        let m = &self.markers;
+        out.put_f64s("markers_x", &m.x);
+        out.put_f64s("markers_y", &m.y);
+        out.put_f64s("markers_a", &m.a);
+        // The walk caches decide where each search starts: saved so that
+        // the longest walk (a reported counter) continues exactly.
+        let cache: Vec<i64> = m.cache.iter().flat_map(|&(i, j)| [i, j]).collect();
+        out.put_i64s("markers_cache", &cache);
+        out.put_f64s("abar", &self.abar);
+        out.put_u64("remaps", self.remaps);
+        out.put_u64("forced_remaps", self.forced_remaps);
+        out.put_u64("steps_since_remap", self.steps_since_remap);
+        out.put_u64("longest_walk", self.longest_walk as u64);
+    }
+
+    fn load_state(&mut self, saved: &StateSection) -> Result<(), StateError> {
+        let m = &mut self.markers;
+        let n = m.ax.count * m.ay.count;
+        m.x = saved.f64s_of_len("markers_x", n)?.to_vec();
+        m.y = saved.f64s_of_len("markers_y", n)?.to_vec();
+        m.a = saved.f64s_of_len("markers_a", n)?.to_vec();
+        let cache = saved.i64s("markers_cache")?;
+        if cache.len() != 2 * n {
+            return Err(StateError::new(
+                "markers_cache",
+                format!("has {} values where this grid has {}", cache.len(), 2 * n),
+            ));
+        }
+        // Unwrapped indices along periodic axes may leave [0, count), but
+        // never by more than the markers ever move (bounded so that index
+        // arithmetic cannot overflow on a hand-made file).
+        if let Some(v) = cache.iter().find(|v| v.unsigned_abs() > 1 << 40) {
+            return Err(StateError::new(
+                "markers_cache",
+                format!("holds the impossible index {v}"),
+            ));
+        }
+        m.cache = cache.chunks_exact(2).map(|c| (c[0], c[1])).collect();
+        saved.restore_f64s("abar", &mut self.abar)?;
+        self.remaps = saved.u64("remaps")?;
+        self.forced_remaps = saved.u64("forced_remaps")?;
+        self.steps_since_remap = saved.u64("steps_since_remap")?;
+        self.longest_walk = saved.u64("longest_walk")? as usize;
         Ok(())
     }
 

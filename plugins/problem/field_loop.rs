@@ -10,6 +10,7 @@
 //! that keep a potential, `az_l1`, the mean over nodes of `|A_z − A_exact|`
 //! relative to `A₀ R`.
 
+use crate::checkpoint::{StateError, StateSection};
 use crate::error::ScenarioError;
 use crate::grid::Stagger;
 use crate::mhd::magnetic_energy;
@@ -164,6 +165,15 @@ impl ProblemRuntime for LoopRuntime {
                 self.energy0 = Some(magnetic_energy(obs.grid, b));
             }
         }
+    }
+
+    fn save_state(&self, out: &mut StateSection) {
+        out.put_f64s("energy0", self.energy0.as_slice());
+    }
+
+    fn load_state(&mut self, saved: &StateSection) -> Result<(), StateError> {
+        self.energy0 = saved.f64s("energy0")?.first().copied();
+        Ok(())
     }
 
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {

@@ -13,6 +13,7 @@
 //! before saturation, whose onset at 128² is near 6×, where the local rate
 //! starts to fall).
 
+use crate::checkpoint::{StateError, StateSection};
 use crate::error::ScenarioError;
 use crate::exact::vortex_sheet::VortexSheet;
 use crate::plugin::{
@@ -325,6 +326,19 @@ impl ProblemRuntime for KhRuntime {
     fn observe(&mut self, obs: &Observation) {
         let a = self.amplitude(obs);
         self.series.push((obs.time, a));
+    }
+
+    fn save_state(&self, out: &mut StateSection) {
+        let (t, a): (Vec<f64>, Vec<f64>) = self.series.iter().copied().unzip();
+        out.put_f64s("series_time", &t);
+        out.put_f64s("series_amplitude", &a);
+    }
+
+    fn load_state(&mut self, saved: &StateSection) -> Result<(), StateError> {
+        let t = saved.f64s("series_time")?;
+        let a = saved.f64s_of_len("series_amplitude", t.len())?;
+        self.series = t.iter().copied().zip(a.iter().copied()).collect();
+        Ok(())
     }
 
     fn magnetic(&self) -> Option<&dyn InitialField> {

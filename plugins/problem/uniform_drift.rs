@@ -10,6 +10,7 @@
 //! the internal energy is a tiny part of the total, which is hard for FLIP's
 //! energy increments.
 
+use crate::checkpoint::{StateError, StateSection};
 use crate::error::ScenarioError;
 use crate::plugin::{BuildContext, FluidState, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
@@ -170,6 +171,15 @@ impl ProblemRuntime for DriftRuntime {
 
     fn observe(&mut self, obs: &Observation) {
         self.peak_velocity_noise = self.peak_velocity_noise.max(self.velocity_noise(obs));
+    }
+
+    fn save_state(&self, out: &mut StateSection) {
+        out.put_f64("peak_velocity_noise", self.peak_velocity_noise);
+    }
+
+    fn load_state(&mut self, saved: &StateSection) -> Result<(), StateError> {
+        self.peak_velocity_noise = saved.f64("peak_velocity_noise")?;
+        Ok(())
     }
 
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {

@@ -404,6 +404,13 @@ impl PvdCollection {
         self.entries.is_empty()
     }
 
+    /// The entries as `(time, file, part)`, in push order.
+    pub fn entries(&self) -> impl Iterator<Item = (f64, &str, usize)> {
+        self.entries
+            .iter()
+            .map(|e| (e.time, e.file.as_str(), e.part))
+    }
+
     /// The collection as XML text (entries in push order).
     pub fn to_xml(&self) -> Vec<u8> {
         let mut out = String::new();

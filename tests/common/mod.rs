@@ -48,6 +48,17 @@ pub fn run_scenario(name: &str, overrides: &[&str]) -> Summary {
     run_loaded(&load(name, overrides), None)
 }
 
+/// The keys of `summary.json` that measure the machine, not the physics:
+/// they differ between identical runs.
+pub const TIMING_KEYS: [&str; 6] = [
+    "wall_seconds",
+    "step_seconds",
+    "particle_steps_per_second",
+    "cell_steps_per_second",
+    "phases",
+    "threads",
+];
+
 /// The named error measure of a summary.
 pub fn error(s: &Summary, key: &str) -> f64 {
     *s.errors
