@@ -1267,6 +1267,7 @@ fn drive(
             }
         };
         rec.particle_steps += n;
+        let t_diagnostics = Instant::now();
         let now = grid_minima(&sim);
         rec.minima = rec.minima.min(now);
         sim.observe();
@@ -1289,17 +1290,20 @@ fn drive(
                 div_b: sim.magnetic_record.map(|r| r.latest),
             });
         }
+        sim.phases.diagnostics += t_diagnostics.elapsed().as_secs_f64();
         if rec.next_out - sim.time <= eps {
             if let Err(e) = sim.refresh_grid() {
                 failure = Some(e);
                 break;
             }
             rec.minima = rec.minima.min(grid_minima(&sim));
+            let t_output = Instant::now();
             if opts.snapshots {
                 rec.snaps.write(&sim, scn)?;
             }
             let path = opts.out_dir.join("history.csv");
             write_atomic(&path, history_csv(&rec.rows).as_bytes()).map_err(io_err(&path))?;
+            sim.phases.output += t_output.elapsed().as_secs_f64();
             rec.next_out = if out.every > 0.0 {
                 (rec.next_out + out.every).min(t_end)
             } else {
@@ -1326,11 +1330,13 @@ fn drive(
         if let Some(every) = opts.checkpoint_every {
             let since = last_checkpoint.elapsed().as_secs_f64();
             if every.due(sim.step, time_before, sim.time, since) {
+                let t_output = Instant::now();
                 let w = wall(&rec);
                 match write_checkpoint(loaded, opts, &mut sim, &rec, w, every.reason()) {
                     Ok(note) => rec.checkpoint = Some(note),
                     Err(w) => rec.warnings.push(w),
                 }
+                sim.phases.output += t_output.elapsed().as_secs_f64();
                 last_checkpoint = Instant::now();
             }
         }

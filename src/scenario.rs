@@ -110,6 +110,16 @@ pub struct ParticleSpec {
     /// Default true; false is classic FLIP, which loses that energy.
     #[serde(default = "yes")]
     pub heat_kinetic_deficit: bool,
+    /// Reorder the particles by cell every this many steps (0: never), so
+    /// that transfers touch memory in order and each deposit chunk covers
+    /// few grid rows. In a mixed flow unsorted particles make a step about
+    /// twice as slow. The order changes round-off only.
+    #[serde(default = "default_sort_every")]
+    pub sort_every: u64,
+}
+
+fn default_sort_every() -> u64 {
+    10
 }
 
 /// How the grid's `p dV` work is handed to the particles of a cell.

@@ -40,6 +40,47 @@ pub struct PhaseTimes {
     pub volume: f64,
     /// Particle push and boundaries.
     pub push: f64,
+    /// Reordering the particles by cell (`particles.sort_every`).
+    pub sort: f64,
+    /// What a run computes after each step outside the cycle: totals,
+    /// minima, the problem's observation, the history row (filled by the
+    /// run loop).
+    pub diagnostics: f64,
+    /// Writing snapshots, history and checkpoints (filled by the run loop).
+    pub output: f64,
+}
+
+impl PhaseTimes {
+    /// The phases in declaration order (for checkpoints).
+    pub fn to_array(&self) -> [f64; 9] {
+        [
+            self.p2g,
+            self.magnetic,
+            self.grid_solve,
+            self.g2p,
+            self.volume,
+            self.push,
+            self.sort,
+            self.diagnostics,
+            self.output,
+        ]
+    }
+
+    /// The inverse of [`to_array`](Self::to_array).
+    pub fn from_array(t: &[f64; 9]) -> PhaseTimes {
+        let [p2g, magnetic, grid_solve, g2p, volume, push, sort, diagnostics, output] = *t;
+        PhaseTimes {
+            p2g,
+            magnetic,
+            grid_solve,
+            g2p,
+            volume,
+            push,
+            sort,
+            diagnostics,
+            output,
+        }
+    }
 }
 
 /// Totals removed through outflow boundaries.
@@ -72,6 +113,12 @@ struct Scratch {
     heat_nodes: Vec<f64>,
     heat: Vec<f64>,
     keep: Vec<bool>,
+    /// Counting sort by cell: each particle's cell, the cells' offsets, the
+    /// new order, and a column buffer.
+    sort_cell: Vec<u32>,
+    sort_offsets: Vec<usize>,
+    sort_order: Vec<usize>,
+    sort_column: Vec<f64>,
 }
 
 /// A running simulation.
@@ -93,6 +140,8 @@ pub struct Simulation {
     pub dt_min: f64,
     /// PIC fraction of the velocity update.
     pub pic_fraction: f64,
+    /// Steps between reorderings of the particles by cell (0: never).
+    pub sort_every: u64,
     /// How a cell's pressure work is shared among its particles.
     pub energy_share: EnergyShare,
     /// Whether any side is an outflow (open) boundary.
@@ -187,6 +236,7 @@ impl Simulation {
             dt_growth: scn.time.dt_growth,
             dt_min: scn.time.dt_min,
             pic_fraction: scn.particles.pic_fraction,
+            sort_every: scn.particles.sort_every,
             energy_share: scn.particles.energy_share,
             heat_kinetic_deficit: scn.particles.heat_kinetic_deficit,
             open_boundaries: [
@@ -299,18 +349,7 @@ impl Simulation {
                 o.boundary_work,
             ],
         );
-        let ph = &self.phases;
-        sim.put_f64s(
-            "phases",
-            &[
-                ph.p2g,
-                ph.magnetic,
-                ph.grid_solve,
-                ph.g2p,
-                ph.volume,
-                ph.push,
-            ],
-        );
+        sim.put_f64s("phases", &self.phases.to_array());
         if let Some(r) = &self.magnetic_record {
             sim.put_u64("magnetic_projections", r.projections);
             sim.put_f64s(
@@ -400,19 +439,12 @@ impl Simulation {
             energy,
             boundary_work,
         };
-        let [p2g, magnetic, grid_solve, g2p, volume, push] = s
-            .f64s_of_len("phases", 6)
-            .map_err(sim_err)?
-            .try_into()
-            .expect("six values");
-        self.phases = PhaseTimes {
-            p2g,
-            magnetic,
-            grid_solve,
-            g2p,
-            volume,
-            push,
-        };
+        self.phases = PhaseTimes::from_array(
+            s.f64s_of_len("phases", 9)
+                .map_err(sim_err)?
+                .try_into()
+                .expect("nine values"),
+        );
         if let Some(r) = self.magnetic_record.as_mut() {
             let [max_now, l2_now, max_rel, l2_rel, energy_initial, energy] = s
                 .f64s_of_len("magnetic_record", 6)
@@ -669,7 +701,49 @@ impl Simulation {
         self.push_particles(dt)?; // 7
         self.time += dt;
         self.step += 1;
+        if self.sort_every > 0 && self.step.is_multiple_of(self.sort_every) {
+            self.sort_particles();
+        }
         Ok(dt)
+    }
+
+    /// Reorders the particles by the cell that holds them (row by row; a
+    /// stable counting sort, so particles of one cell keep their order and
+    /// the result depends on the positions only, never on the thread count).
+    fn sort_particles(&mut self) {
+        let t0 = Instant::now();
+        let g = &self.grid;
+        let (nx, ny) = (g.x.n, g.y.n);
+        let p = &self.particles;
+        let sc = &mut self.scratch;
+        let cell_of = |v: f64, lo: f64, d: f64, n: usize| {
+            // Positions are inside the domain after the push; the clamp only
+            // guards the upper edge of a wall.
+            (((v - lo) / d) as usize).min(n - 1)
+        };
+        sc.sort_cell.resize(p.len(), 0);
+        sc.sort_cell
+            .par_iter_mut()
+            .zip(p.x.par_iter().zip(p.y.par_iter()))
+            .for_each(|(c, (&x, &y))| {
+                *c = (cell_of(y, g.y.lo, g.y.d, ny) * nx + cell_of(x, g.x.lo, g.x.d, nx)) as u32;
+            });
+        sc.sort_offsets.clear();
+        sc.sort_offsets.resize(nx * ny + 1, 0);
+        for &c in &sc.sort_cell {
+            sc.sort_offsets[c as usize + 1] += 1;
+        }
+        for k in 1..sc.sort_offsets.len() {
+            sc.sort_offsets[k] += sc.sort_offsets[k - 1];
+        }
+        sc.sort_order.resize(p.len(), 0);
+        for (k, &c) in sc.sort_cell.iter().enumerate() {
+            let slot = &mut sc.sort_offsets[c as usize];
+            sc.sort_order[*slot] = k;
+            *slot += 1;
+        }
+        self.particles.permute(&sc.sort_order, &mut sc.sort_column);
+        self.phases.sort += t0.elapsed().as_secs_f64();
     }
 
     /// Step 4: FLIP increments of velocity and energy, with the PIC blend.
