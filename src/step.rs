@@ -757,13 +757,6 @@ impl Simulation {
         let p = &mut self.particles;
         let s = &self.state;
         let pos = (p.x.as_slice(), p.y.as_slice());
-        self.transfers.gather(
-            &self.grid,
-            Stagger::Node,
-            pos,
-            &[&s.node_ul, &s.node_vl, &s.node_du, &s.node_dv],
-            &mut [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv],
-        );
         // Heat per unit mass owed to the particles, as one node field:
         // ½|Δu_n|² for the kinetic deficit (the particle's own part is added
         // below) plus the grid solver's limiter heat h_n. Interpolated with
@@ -782,12 +775,27 @@ impl Simulation {
                 kinetic + if limiter_heat { s.node_heat[k] } else { 0.0 }
             }));
             sc.heat.resize(n, 0.0);
+            // One pass over the particles for all five node fields.
             self.transfers.gather(
                 &self.grid,
                 Stagger::Node,
                 pos,
-                &[&sc.heat_nodes],
-                &mut [&mut sc.heat],
+                &[
+                    &s.node_ul,
+                    &s.node_vl,
+                    &s.node_du,
+                    &s.node_dv,
+                    &sc.heat_nodes,
+                ],
+                &mut [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv, &mut sc.heat],
+            );
+        } else {
+            self.transfers.gather(
+                &self.grid,
+                Stagger::Node,
+                pos,
+                &[&s.node_ul, &s.node_vl, &s.node_du, &s.node_dv],
+                &mut [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv],
             );
         }
         // The cell's work goes to its particles: the pressure part either in
@@ -839,42 +847,58 @@ impl Simulation {
         let adiabatic = self.energy_share == EnergyShare::Adiabatic;
         let (ul, vl, du, dv, de, dq) = (&sc.ul, &sc.vl, &sc.du, &sc.dv, &sc.de, &sc.dq);
         let heat_p = &sc.heat;
-        p.u.par_iter_mut()
-            .zip(p.v.par_iter_mut())
-            .zip(p.e.par_iter_mut())
-            .enumerate()
-            .for_each(|(k, ((u, v), e))| {
-                let (u0, v0) = (*u, *v);
-                *u = (1.0 - a) * (u0 + du[k]) + a * ul[k];
-                *v = (1.0 - a) * (v0 + dv[k]) + a * vl[k];
-                let mut gain = if adiabatic { de[k] * *e } else { de[k] } + dq[k];
-                if extra_heat {
-                    gain += heat_p[k];
-                }
-                if heat {
-                    // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu
-                    // minus the particle's own, never negative for pure FLIP
-                    // (Jensen), summing to the grid's exactly.
-                    let own_gain = 0.5 * (*u * *u + *v * *v - u0 * u0 - v0 * v0);
-                    gain += u0 * du[k] + v0 * dv[k] - own_gain;
-                }
-                *e += gain;
-            });
         let floor = self.floors.and_then(|f| f.specific_energy).unwrap_or(0.0);
-        let healthy = |p: &Particles, k: usize| {
-            (p.e[k] > 0.0 && p.e[k] >= floor)
-                && p.e[k].is_finite()
-                && p.u[k].is_finite()
-                && p.v[k].is_finite()
+        let healthy = |e: f64, u: f64, v: f64| {
+            (e > 0.0 && e >= floor) && e.is_finite() && u.is_finite() && v.is_finite()
         };
-        let mut bad = (0..n).into_par_iter().find_first(|&k| !healthy(p, k));
+        // The update and the health check in one pass: the first particle
+        // that fails, if any.
+        // Fixed chunks zipped, a plain loop inside (a per-particle zip of
+        // parallel iterators costs more than the update).
+        const C: usize = 4096;
+        let mut bad =
+            p.u.par_chunks_mut(C)
+                .zip(p.v.par_chunks_mut(C))
+                .zip(p.e.par_chunks_mut(C))
+                .enumerate()
+                .flat_map_iter(|(c, ((us, vs), es))| {
+                    let mut first_bad = None;
+                    for (i, ((u, v), e)) in us
+                        .iter_mut()
+                        .zip(vs.iter_mut())
+                        .zip(es.iter_mut())
+                        .enumerate()
+                    {
+                        let k = c * C + i;
+                        let (u0, v0) = (*u, *v);
+                        *u = (1.0 - a) * (u0 + du[k]) + a * ul[k];
+                        *v = (1.0 - a) * (v0 + dv[k]) + a * vl[k];
+                        let mut gain = if adiabatic { de[k] * *e } else { de[k] } + dq[k];
+                        if extra_heat {
+                            gain += heat_p[k];
+                        }
+                        if heat {
+                            // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu
+                            // minus the particle's own, never negative for pure FLIP
+                            // (Jensen), summing to the grid's exactly.
+                            let own_gain = 0.5 * (*u * *u + *v * *v - u0 * u0 - v0 * v0);
+                            gain += u0 * du[k] + v0 * dv[k] - own_gain;
+                        }
+                        *e += gain;
+                        if !healthy(*e, *u, *v) && first_bad.is_none() {
+                            first_bad = Some(k);
+                        }
+                    }
+                    first_bad
+                })
+                .min();
         if bad.is_some() && floor > 0.0 {
             // The scenario asked for an energy floor: raise every finite
             // particle below it (counted, with the energy added); anything
             // non-finite still fails.
             bad = None;
             for k in 0..n {
-                if healthy(p, k) {
+                if healthy(p.e[k], p.u[k], p.v[k]) {
                     continue;
                 }
                 if p.e[k].is_finite() && p.u[k].is_finite() && p.v[k].is_finite() {

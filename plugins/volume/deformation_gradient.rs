@@ -151,41 +151,39 @@ impl VolumeRuntime for DeformationRuntime {
         let (_, [jxx, jxy, jyx, jyy, jdet, vol, v0]) =
             particles.split_columns_mut([a, b, c, d, self.det, self.vol, self.v0]);
         let [gxx, gxy, gyx, gyy] = &self.grad;
+        // Fixed chunks zipped, a plain loop inside: a per-particle zip of
+        // seven parallel iterators cost more than the update itself.
+        const C: usize = 4096;
         let bad = jxx
-            .par_iter_mut()
-            .zip(jxy.par_iter_mut())
-            .zip(jyx.par_iter_mut().zip(jyy.par_iter_mut()))
+            .par_chunks_mut(C)
+            .zip(jxy.par_chunks_mut(C))
+            .zip(jyx.par_chunks_mut(C).zip(jyy.par_chunks_mut(C)))
             .zip(
-                jdet.par_iter_mut()
-                    .zip(vol.par_iter_mut().zip(v0.par_iter())),
+                jdet.par_chunks_mut(C)
+                    .zip(vol.par_chunks_mut(C).zip(v0.par_chunks(C))),
             )
             .enumerate()
-            .map(|(k, (((jxx, jxy), (jyx, jyy)), (jdet, (vol, v0))))| {
-                let l = Matrix2::new(
-                    1.0 + dt * gxx[k],
-                    dt * gxy[k],
-                    dt * gyx[k],
-                    1.0 + dt * gyy[k],
-                );
-                let jm = l * Matrix2::new(*jxx, *jxy, *jyx, *jyy);
-                *jxx = jm[(0, 0)];
-                *jxy = jm[(0, 1)];
-                *jyx = jm[(1, 0)];
-                *jyy = jm[(1, 1)];
-                // The determinant is carried as a product of step factors: in
-                // a mixing layer J stretches exponentially and det computed
-                // from its entries loses every digit to cancellation.
-                let step = l.determinant();
-                *jdet *= step;
-                *vol = *v0 * jdet.abs();
-                if step > 0.0 && jdet.is_finite() && *jdet > 0.0 {
-                    None
-                } else {
-                    Some((k, *jdet))
+            .flat_map_iter(|(c, (((jxx, jxy), (jyx, jyy)), (jdet, (vol, v0))))| {
+                let mut first_bad = None;
+                for i in 0..jxx.len() {
+                    let k = c * C + i;
+                    let (jxx, jxy, jyx, jyy) = (&mut jxx[i], &mut jxy[i], &mut jyx[i], &mut jyy[i]);
+                    let (jdet, vol, v0) = (&mut jdet[i], &mut vol[i], &v0[i]);
+                    if let Some(b) = update_one(
+                        k,
+                        dt,
+                        [gxx[k], gxy[k], gyx[k], gyy[k]],
+                        [jxx, jxy, jyx, jyy],
+                        jdet,
+                        vol,
+                        *v0,
+                    ) {
+                        first_bad.get_or_insert(b);
+                    }
                 }
+                first_bad
             })
-            .find_first(|r| r.is_some())
-            .flatten();
+            .min_by_key(|(k, _)| *k);
         if let Some((k, det)) = bad {
             return Err(SimulationError {
                 step: ctx.step,
@@ -197,6 +195,38 @@ impl VolumeRuntime for DeformationRuntime {
             });
         }
         Ok(())
+    }
+}
+
+/// One particle's update: `J ← (I + Δt ∇u) J`, `det J` as the product of
+/// the step factors, `V = V⁰ |det J|`. Returns the particle and its `det J`
+/// when the step inverts it.
+#[inline(always)]
+fn update_one(
+    k: usize,
+    dt: f64,
+    [gxx, gxy, gyx, gyy]: [f64; 4],
+    [jxx, jxy, jyx, jyy]: [&mut f64; 4],
+    jdet: &mut f64,
+    vol: &mut f64,
+    v0: f64,
+) -> Option<(usize, f64)> {
+    let l = Matrix2::new(1.0 + dt * gxx, dt * gxy, dt * gyx, 1.0 + dt * gyy);
+    let jm = l * Matrix2::new(*jxx, *jxy, *jyx, *jyy);
+    *jxx = jm[(0, 0)];
+    *jxy = jm[(0, 1)];
+    *jyx = jm[(1, 0)];
+    *jyy = jm[(1, 1)];
+    // The determinant is carried as a product of step factors: in a mixing
+    // layer J stretches exponentially and det computed from its entries
+    // loses every digit to cancellation.
+    let step = l.determinant();
+    *jdet *= step;
+    *vol = v0 * jdet.abs();
+    if step > 0.0 && jdet.is_finite() && *jdet > 0.0 {
+        None
+    } else {
+        Some((k, *jdet))
     }
 }
 
