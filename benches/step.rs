@@ -97,9 +97,11 @@ fn scaling(c: &mut Criterion) {
     group.sample_size(10);
     for n in [128, 256, 512, 1024] {
         for ppc in [4, 9] {
-            let mut sim = scene_ppc(n, ppc, "deformation_gradient");
-            group.throughput(Throughput::Elements(sim.particles.len() as u64));
+            // Built inside the closure, so a filter that skips the group
+            // never builds its scenes (up to 9.4 M particles).
+            group.throughput(Throughput::Elements((n * n * ppc) as u64));
             group.bench_function(format!("{n}x{n}_ppc{ppc}"), |b| {
+                let mut sim = scene_ppc(n, ppc, "deformation_gradient");
                 b.iter(|| sim.step(1e9).expect("step"))
             });
         }

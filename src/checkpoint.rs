@@ -26,8 +26,9 @@ use thiserror::Error;
 
 /// The first line of every checkpoint file.
 pub const MAGIC: &[u8] = b"FLIPMHD CHECKPOINT\n";
-/// The layout version this build writes and reads.
-pub const FORMAT: u32 = 1;
+/// The layout version this build writes and reads (2: the phase times
+/// gained `sort`, `diagnostics` and `output`).
+pub const FORMAT: u32 = 2;
 /// The checkpoint's file name in a run's output directory.
 pub const FILE_NAME: &str = "checkpoint.flipmhd";
 

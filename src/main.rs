@@ -8,6 +8,23 @@ use flipmhd::scenario::Scenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// `println!` that ends the process quietly when stdout has been closed
+/// (`flipmhd plugins | head -3`), as Unix tools do, instead of panicking
+/// (every command prints only after its files are written); any other
+/// write error (a full disk under `> file`) is an error, exit code 1.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write;
+        if let Err(e) = writeln!(std::io::stdout(), $($arg)*) {
+            if e.kind() == std::io::ErrorKind::BrokenPipe {
+                std::process::exit(0);
+            }
+            eprintln!("error: cannot write to standard output: {e}");
+            std::process::exit(1);
+        }
+    }};
+}
+
 #[derive(Parser)]
 #[command(
     name = "flipmhd",
@@ -262,8 +279,8 @@ fn real_main() -> anyhow::Result<()> {
                 overwrite,
             };
             let rows = flipmhd::compare::compare(&scenario, &vary, &opts)?;
-            print!("{}", flipmhd::compare::markdown(&rows, &command));
-            println!(
+            out!("{}", flipmhd::compare::markdown(&rows, &command).trim_end());
+            out!(
                 "
 tables in {}",
                 out_dir.display()
@@ -281,12 +298,16 @@ tables in {}",
             if plan {
                 let runs = flipmhd::study::plan(&study, &ladder)?;
                 for r in &runs {
-                    println!(
+                    out!(
                         "{} / {} / {}: {} particles, in {}",
-                        r.place.case, r.place.variant, r.place.rung, r.particles, r.place.run_dir
+                        r.place.case,
+                        r.place.variant,
+                        r.place.rung,
+                        r.particles,
+                        r.place.run_dir
                     );
                 }
-                println!(
+                out!(
                     "study {}, ladder `{ladder}`: {} runs",
                     spec.name,
                     runs.len()
@@ -310,7 +331,7 @@ tables in {}",
                 .iter()
                 .filter(|r| r.status != "completed")
                 .count();
-            println!(
+            out!(
                 "study {}: {} runs ({} run now, {} reused, {} failed); report in {}",
                 outcome.results.study,
                 outcome.results.rows.len(),
@@ -323,7 +344,7 @@ tables in {}",
         Command::Check { scenario, set } => {
             let loaded = Scenario::load(&scenario, &set)?;
             let sim = flipmhd::step::Simulation::new(&loaded.scenario)?;
-            println!(
+            out!(
                 "{}: valid ({} × {} cells, {} particles)",
                 loaded.scenario.name,
                 sim.grid.x.n,
@@ -346,16 +367,16 @@ tables in {}",
                         })
                     })
                     .collect();
-                println!("{}", serde_json::to_string_pretty(&list)?);
+                out!("{}", serde_json::to_string_pretty(&list)?);
             } else {
                 let mut family = None;
                 for p in all {
                     if family != Some(p.family) {
-                        println!("{}:", p.family.key());
+                        out!("{}:", p.family.key());
                         family = Some(p.family);
                     }
-                    println!("  {:<24} {}", p.name, p.summary);
-                    println!("  {:<24} example: {}", "", p.example);
+                    out!("  {:<24} {}", p.name, p.summary);
+                    out!("  {:<24} example: {}", "", p.example);
                 }
             }
         }
@@ -365,7 +386,7 @@ tables in {}",
 
 /// The few lines a finished run prints.
 fn print_summary(summary: &flipmhd::run::Summary, dir: &std::path::Path) {
-    println!(
+    out!(
         "{}: {} steps to t = {:.4} in {:.2} s ({:.3e} particle-steps/s, {} threads)",
         summary.scenario,
         summary.steps,
@@ -374,16 +395,16 @@ fn print_summary(summary: &flipmhd::run::Summary, dir: &std::path::Path) {
         summary.particle_steps_per_second,
         summary.threads
     );
-    println!(
+    out!(
         "  conservation: mass {:.2e}, energy {:.2e}, momentum {:.2e}",
         summary.conservation.mass_rel,
         summary.conservation.energy_rel,
         summary.conservation.momentum_abs
     );
     for (k, v) in &summary.errors {
-        println!("  {k} = {v:.6e}");
+        out!("  {k} = {v:.6e}");
     }
-    println!("  outputs in {}", dir.display());
+    out!("  outputs in {}", dir.display());
 }
 
 /// Parses an optional `--checkpoint-every` / `--stop-after` value.

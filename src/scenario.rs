@@ -112,8 +112,9 @@ pub struct ParticleSpec {
     pub heat_kinetic_deficit: bool,
     /// Reorder the particles by cell every this many steps (0: never), so
     /// that transfers touch memory in order and each deposit chunk covers
-    /// few grid rows. In a mixed flow unsorted particles make a step about
-    /// twice as slow. The order changes round-off only.
+    /// few grid rows. In a mixed flow unsorted particles make a step
+    /// 1.4–1.65× slower (docs/performance.md). The order changes round-off
+    /// only, and the particles' indices in the snapshots.
     #[serde(default = "default_sort_every")]
     pub sort_every: u64,
 }

@@ -46,7 +46,9 @@ pub struct PhaseTimes {
     /// minima, the problem's observation, the history row (filled by the
     /// run loop).
     pub diagnostics: f64,
-    /// Writing snapshots, history and checkpoints (filled by the run loop).
+    /// Writing the snapshots and history of the output times and the
+    /// periodic checkpoints (filled by the run loop; the final writes of a
+    /// run that stops or fails are not counted).
     pub output: f64,
 }
 
@@ -712,36 +714,14 @@ impl Simulation {
     /// the result depends on the positions only, never on the thread count).
     fn sort_particles(&mut self) {
         let t0 = Instant::now();
-        let g = &self.grid;
-        let (nx, ny) = (g.x.n, g.y.n);
-        let p = &self.particles;
         let sc = &mut self.scratch;
-        let cell_of = |v: f64, lo: f64, d: f64, n: usize| {
-            // Positions are inside the domain after the push; the clamp only
-            // guards the upper edge of a wall.
-            (((v - lo) / d) as usize).min(n - 1)
-        };
-        sc.sort_cell.resize(p.len(), 0);
-        sc.sort_cell
-            .par_iter_mut()
-            .zip(p.x.par_iter().zip(p.y.par_iter()))
-            .for_each(|(c, (&x, &y))| {
-                *c = (cell_of(y, g.y.lo, g.y.d, ny) * nx + cell_of(x, g.x.lo, g.x.d, nx)) as u32;
-            });
-        sc.sort_offsets.clear();
-        sc.sort_offsets.resize(nx * ny + 1, 0);
-        for &c in &sc.sort_cell {
-            sc.sort_offsets[c as usize + 1] += 1;
-        }
-        for k in 1..sc.sort_offsets.len() {
-            sc.sort_offsets[k] += sc.sort_offsets[k - 1];
-        }
-        sc.sort_order.resize(p.len(), 0);
-        for (k, &c) in sc.sort_cell.iter().enumerate() {
-            let slot = &mut sc.sort_offsets[c as usize];
-            sc.sort_order[*slot] = k;
-            *slot += 1;
-        }
+        order_by_cell(
+            &self.grid,
+            (&self.particles.x, &self.particles.y),
+            &mut sc.sort_cell,
+            &mut sc.sort_offsets,
+            &mut sc.sort_order,
+        );
         self.particles.permute(&sc.sort_order, &mut sc.sort_column);
         self.phases.sort += t0.elapsed().as_secs_f64();
     }
@@ -981,6 +961,46 @@ impl Simulation {
     }
 }
 
+// A cell index fits the sort's u32 keys.
+const _: () = assert!(crate::scenario::MAX_CELLS <= u32::MAX as usize);
+
+/// The stable counting sort of [`Simulation::sort_particles`]: fills
+/// `order` so that `order[k]` is the old index of the particle that goes
+/// to place `k`, cells row by row, particles of a cell in their old order.
+/// `cell` and `offsets` are work arrays.
+fn order_by_cell(
+    g: &Grid,
+    (x, y): (&[f64], &[f64]),
+    cell: &mut Vec<u32>,
+    offsets: &mut Vec<usize>,
+    order: &mut Vec<usize>,
+) {
+    let (nx, ny) = (g.x.n, g.y.n);
+    // Positions are inside the domain after the push; the clamp guards the
+    // upper edge of a wall (and maps anything else to a valid cell).
+    let cell_of = |v: f64, lo: f64, d: f64, n: usize| (((v - lo) / d) as usize).min(n - 1);
+    cell.resize(x.len(), 0);
+    cell.par_iter_mut()
+        .zip(x.par_iter().zip(y.par_iter()))
+        .for_each(|(c, (&x, &y))| {
+            *c = (cell_of(y, g.y.lo, g.y.d, ny) * nx + cell_of(x, g.x.lo, g.x.d, nx)) as u32;
+        });
+    offsets.clear();
+    offsets.resize(nx * ny + 1, 0);
+    for &c in cell.iter() {
+        offsets[c as usize + 1] += 1;
+    }
+    for k in 1..offsets.len() {
+        offsets[k] += offsets[k - 1];
+    }
+    order.resize(x.len(), 0);
+    for (k, &c) in cell.iter().enumerate() {
+        let slot = &mut offsets[c as usize];
+        order[*slot] = k;
+        *slot += 1;
+    }
+}
+
 /// Applies one axis' boundaries to a pushed coordinate; returns the new
 /// coordinate and whether the particle stays. Walls reflect the position and
 /// the normal velocity; periodic sides wrap; outflow removes.
@@ -1092,6 +1112,30 @@ fn load_particles(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn particles_are_ordered_by_cell_stably() {
+        use crate::grid::Axis;
+        let g = Grid::new(
+            Axis::new(4, 0.0, 1.0, Boundary::Wall, Boundary::Wall),
+            Axis::new(2, 0.0, 1.0, Boundary::Wall, Boundary::Wall),
+        );
+        // Cells (i, j) of width 0.25 × 0.5; the particle at (1, 1) sits on
+        // the upper walls, which belong to the last cell.
+        let x = [0.9, 0.1, 0.6, 0.12, 0.3, 1.0, 0.11];
+        let y = [0.2, 0.7, 0.1, 0.2, 0.9, 1.0, 0.1];
+        let (mut c, mut o, mut order) = (Vec::new(), Vec::new(), Vec::new());
+        order_by_cell(&g, (&x, &y), &mut c, &mut o, &mut order);
+        // Row j = 0: cell 0 holds 3 then 6 (old order kept), cell 2 holds 2,
+        // cell 3 holds 0; row j = 1: cell 4 holds 1, cell 5 holds 4, cell 7
+        // holds 5.
+        assert_eq!(order, vec![3, 6, 2, 0, 1, 4, 5]);
+        let mut seen = order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..x.len()).collect::<Vec<_>>(), "a permutation");
+        order_by_cell(&g, (&[], &[]), &mut c, &mut o, &mut order);
+        assert!(order.is_empty());
+    }
 
     #[test]
     fn boundaries_wrap_reflect_and_remove() {
