@@ -131,6 +131,21 @@ impl StateSection {
             .insert(name.to_string(), Entry::Text(value.to_string()));
     }
 
+    /// Saves any serialisable value as JSON text (floats round-trip
+    /// exactly): for records with strings, such as a list of notes.
+    pub fn put_json<T: Serialize>(&mut self, name: &str, value: &T) {
+        self.put_text(
+            name,
+            &serde_json::to_string(value).expect("checkpoint records serialise"),
+        );
+    }
+
+    /// A value saved with [`put_json`](Self::put_json).
+    pub fn json<T: serde::de::DeserializeOwned>(&self, name: &str) -> Result<T, StateError> {
+        serde_json::from_str(self.text(name)?)
+            .map_err(|e| StateError::new(name, format!("does not parse: {e}")))
+    }
+
     fn get(&self, name: &str) -> Result<&Entry, StateError> {
         self.entries
             .get(name)

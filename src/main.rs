@@ -201,9 +201,7 @@ fn real_main() -> anyhow::Result<()> {
             checkpoint_every,
             stop_after,
         } => {
-            if threads == Some(0) {
-                anyhow::bail!("--threads 0: give at least one thread");
-            }
+            check_threads(threads)?;
             let loaded = Scenario::load(&scenario, &set)?;
             let mut opts = RunOptions::for_scenario(&loaded.scenario);
             if let Some(o) = out {
@@ -229,9 +227,7 @@ fn real_main() -> anyhow::Result<()> {
             overwrite,
             allow_other_build,
         } => {
-            if threads == Some(0) {
-                anyhow::bail!("--threads 0: give at least one thread");
-            }
+            check_threads(threads)?;
             let opts = flipmhd::run::ResumeOptions {
                 threads,
                 progress: true,
@@ -259,9 +255,7 @@ fn real_main() -> anyhow::Result<()> {
             threads,
             overwrite,
         } => {
-            if threads == Some(0) {
-                anyhow::bail!("--threads 0: give at least one thread");
-            }
+            check_threads(threads)?;
             let vary = vary
                 .iter()
                 .map(|v| flipmhd::compare::Variation::parse(v))
@@ -405,6 +399,14 @@ fn print_summary(summary: &flipmhd::run::Summary, dir: &std::path::Path) {
         out!("  {k} = {v:.6e}");
     }
     out!("  outputs in {}", dir.display());
+}
+
+/// Refuses `--threads 0`.
+fn check_threads(threads: Option<usize>) -> anyhow::Result<()> {
+    if threads == Some(0) {
+        anyhow::bail!("--threads 0: give at least one thread");
+    }
+    Ok(())
 }
 
 /// Parses an optional `--checkpoint-every` / `--stop-after` value.

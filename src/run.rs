@@ -684,7 +684,7 @@ pub fn run_to_summary(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summ
 }
 
 /// A checkpoint a run wrote or resumed from (in `summary.json`).
-#[derive(Debug, Clone, Serialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
 pub struct CheckpointNote {
     /// The file (resume with `flipmhd resume FILE`).
     pub file: String,
@@ -786,33 +786,8 @@ impl Records {
         s.put_f64("particle_steps", self.particle_steps);
         s.put_f64("next_out", self.next_out);
         s.put_f64("wall_seconds", wall);
-        let r = &self.resumed_from;
-        s.put_text(
-            "resumed_from_file",
-            &r.iter()
-                .map(|c| c.file.as_str())
-                .collect::<Vec<_>>()
-                .join("\n"),
-        );
-        s.put_text(
-            "warnings",
-            &serde_json::to_string(&self.warnings).expect("strings serialise"),
-        );
-        s.put_u64s(
-            "resumed_from_step",
-            &r.iter().map(|c| c.step).collect::<Vec<_>>(),
-        );
-        s.put_f64s(
-            "resumed_from_time",
-            &r.iter().map(|c| c.time).collect::<Vec<_>>(),
-        );
-        s.put_text(
-            "resumed_from_reason",
-            &r.iter()
-                .map(|c| c.reason.as_str())
-                .collect::<Vec<_>>()
-                .join("\n"),
-        );
+        s.put_json("resumed_from", &self.resumed_from);
+        s.put_json("warnings", &self.warnings);
         s
     }
 
@@ -889,20 +864,6 @@ impl Records {
                 pvd.push(*t, f, *p as usize);
             }
         }
-        let r_steps = s.u64s("resumed_from_step")?;
-        let n = r_steps.len();
-        let resumed_from = lines("resumed_from_file", n)?
-            .into_iter()
-            .zip(r_steps)
-            .zip(s.f64s_of_len("resumed_from_time", n)?)
-            .zip(lines("resumed_from_reason", n)?)
-            .map(|(((file, &step), &time), reason)| CheckpointNote {
-                file,
-                step,
-                time,
-                reason,
-            })
-            .collect();
         Ok(Records {
             initial,
             particles_initial: s.u64("particles_initial")? as usize,
@@ -913,10 +874,9 @@ impl Records {
             particle_steps: s.f64("particle_steps")?,
             next_out: s.f64("next_out")?,
             wall_before: s.f64("wall_seconds")?,
-            resumed_from,
+            resumed_from: s.json("resumed_from")?,
             checkpoint: None,
-            warnings: serde_json::from_str(s.text("warnings")?)
-                .map_err(|e| StateError::new("warnings", format!("is not a list of texts: {e}")))?,
+            warnings: s.json("warnings")?,
         })
     }
 }

@@ -64,41 +64,51 @@ pub struct GridState {
     pub vector_potential: Option<Vec<f64>>,
 }
 
-impl GridState {
-    fn fields_mut(&mut self) -> Vec<(&'static str, &mut Vec<f64>)> {
-        let mut out: Vec<(&'static str, &mut Vec<f64>)> = vec![
-            ("node_mass", &mut self.node_mass),
-            ("node_u", &mut self.node_u),
-            ("node_v", &mut self.node_v),
-            ("node_ul", &mut self.node_ul),
-            ("node_vl", &mut self.node_vl),
-            ("node_du", &mut self.node_du),
-            ("node_dv", &mut self.node_dv),
-            ("node_heat", &mut self.node_heat),
-            ("cell_mass", &mut self.cell_mass),
-            ("cell_energy", &mut self.cell_energy),
-            ("rho", &mut self.rho),
-            ("e", &mut self.e),
-            ("p", &mut self.p),
-            ("cell_work_p", &mut self.cell_work_p),
-            ("cell_work_q", &mut self.cell_work_q),
-            ("cell_div", &mut self.cell_div),
+/// The fields a checkpoint holds, by name, borrowed with `$borrow` (`&` or
+/// `&mut`, the options opened with `$opt`): one list for saving and loading.
+macro_rules! checkpoint_fields {
+    ($s:ident, $opt:ident, $($borrow:tt)+) => {{
+        let mut out = vec![
+            ("node_mass", $($borrow)+ $s.node_mass),
+            ("node_u", $($borrow)+ $s.node_u),
+            ("node_v", $($borrow)+ $s.node_v),
+            ("node_ul", $($borrow)+ $s.node_ul),
+            ("node_vl", $($borrow)+ $s.node_vl),
+            ("node_du", $($borrow)+ $s.node_du),
+            ("node_dv", $($borrow)+ $s.node_dv),
+            ("node_heat", $($borrow)+ $s.node_heat),
+            ("cell_mass", $($borrow)+ $s.cell_mass),
+            ("cell_energy", $($borrow)+ $s.cell_energy),
+            ("rho", $($borrow)+ $s.rho),
+            ("e", $($borrow)+ $s.e),
+            ("p", $($borrow)+ $s.p),
+            ("cell_work_p", $($borrow)+ $s.cell_work_p),
+            ("cell_work_q", $($borrow)+ $s.cell_work_q),
+            ("cell_div", $($borrow)+ $s.cell_div),
         ];
-        if let Some(v) = self.cell_volume.as_mut() {
+        if let Some(v) = $s.cell_volume.$opt() {
             out.push(("cell_volume", v));
         }
-        if let Some(b) = self.magnetic.as_mut() {
-            out.push(("magnetic_x", &mut b.x));
-            out.push(("magnetic_y", &mut b.y));
+        if let Some(b) = $s.magnetic.$opt() {
+            out.push(("magnetic_x", $($borrow)+ b.x));
+            out.push(("magnetic_y", $($borrow)+ b.y));
         }
         out
+    }};
+}
+
+impl GridState {
+    fn fields(&self) -> Vec<(&'static str, &Vec<f64>)> {
+        checkpoint_fields!(self, as_ref, &)
+    }
+
+    fn fields_mut(&mut self) -> Vec<(&'static str, &mut Vec<f64>)> {
+        checkpoint_fields!(self, as_mut, &mut)
     }
 
     /// Saves every field bit for bit into a checkpoint section.
     pub fn save(&self, out: &mut crate::checkpoint::StateSection) {
-        // `fields_mut` lists the fields once; a clone lends it mutably.
-        let mut copy = self.clone();
-        for (name, f) in copy.fields_mut() {
+        for (name, f) in self.fields() {
             out.put_f64s(name, f);
         }
         out.put_u64("node_heat_active", u64::from(self.node_heat_active));

@@ -99,20 +99,26 @@ fn summary(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap()
 }
 
-/// Runs `scenario` with `sets` into `dir` with extra arguments.
-fn run(cwd: &Path, scenario: &str, sets: &[&str], dir: &Path, extra: &[&str]) -> Output {
-    let path = scenario_path(scenario);
+/// The arguments of `flipmhd run` for `scenario` with `sets` into `dir`,
+/// then `extra`.
+fn run_args(scenario: &str, sets: &[&str], dir: &Path, extra: &[&str]) -> Vec<String> {
     let mut args = vec![
-        "run",
-        path.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
+        "run".to_string(),
+        scenario_path(scenario).display().to_string(),
+        "--out".into(),
+        dir.display().to_string(),
     ];
     for s in sets {
-        args.extend(["--set", s]);
+        args.extend(["--set".to_string(), s.to_string()]);
     }
-    args.extend(extra);
-    flipmhd(cwd, &args)
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+/// Runs `scenario` with `sets` into `dir` with extra arguments.
+fn run(cwd: &Path, scenario: &str, sets: &[&str], dir: &Path, extra: &[&str]) -> Output {
+    let args = run_args(scenario, sets, dir, extra);
+    flipmhd(cwd, &args.iter().map(String::as_str).collect::<Vec<_>>())
 }
 
 /// Each case exercises a stateful component: the moving grid's markers and
@@ -237,17 +243,7 @@ const LONG: [&str; 4] = [
 /// Starts the long run with a checkpoint every 3 steps and waits until its
 /// first checkpoint is on disk.
 fn start_and_wait_for_checkpoint(cwd: &Path, dir: &Path) -> std::process::Child {
-    let path = scenario_path("field_loop.json");
-    let mut args = vec![
-        "run",
-        path.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-    ];
-    for s in LONG {
-        args.extend(["--set", s]);
-    }
-    args.extend(["--checkpoint-every", "3"]);
+    let args = run_args("field_loop.json", &LONG, dir, &["--checkpoint-every", "3"]);
     let mut child = Command::new(env!("CARGO_BIN_EXE_flipmhd"))
         .current_dir(cwd)
         .args(&args)
@@ -288,11 +284,7 @@ fn killed_and_interrupted_runs_resume_to_the_same_outputs() {
     for signal in ["KILL", "INT"] {
         let dir = tmp.path().join(signal);
         let child = start_and_wait_for_checkpoint(tmp.path(), &dir);
-        let sent = Command::new("kill")
-            .args([format!("-{signal}"), child.id().to_string()])
-            .status()
-            .unwrap();
-        assert!(sent.success());
+        common::send_signal(&child, signal);
         let out = child.wait_with_output().unwrap();
         let s = summary(&dir);
         if signal == "KILL" {

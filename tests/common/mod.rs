@@ -26,6 +26,15 @@ pub fn flipmhd(cwd: &Path, args: &[&str]) -> Output {
         .expect("start the flipmhd binary")
 }
 
+/// Sends `signal` (`INT`, `TERM`, `KILL`, ...) to a child process.
+pub fn send_signal(child: &std::process::Child, signal: &str) {
+    let sent = Command::new("kill")
+        .args([format!("-{signal}"), child.id().to_string()])
+        .status()
+        .expect("run kill");
+    assert!(sent.success(), "kill -{signal} failed");
+}
+
 /// Loads a shipped scenario with overrides.
 pub fn load(name: &str, overrides: &[&str]) -> LoadedScenario {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
