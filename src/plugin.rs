@@ -15,6 +15,7 @@ use crate::grid::Grid;
 use crate::particles::{Column, Particles};
 use crate::state::GridState;
 use crate::transfer::Transfers;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Debug;
 
@@ -116,6 +117,23 @@ pub struct VolumeContext<'a> {
     pub step: u64,
     /// Time at the start of the step.
     pub time: f64,
+    /// The gradient at the particles of the node velocity the update asked
+    /// for ([`VolumeRuntime::wants_velocity_gradient`]),
+    /// `[∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y]`: the cycle computes it in its
+    /// grid → particle pass, with the same stencils.
+    pub velocity_gradient: Option<[&'a [f64]; 4]>,
+}
+
+/// Which node velocity a volume update differentiates.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GradientVelocity {
+    /// `(uⁿ + u^{n+1})/2` (`0.5 * (node_u + node_ul)`), consistent with the
+    /// grid solver's work (default).
+    #[default]
+    TimeCentred,
+    /// `u^{n+1}` (`node_ul`), as written in the seed paper's equation 2.
+    EndOfStep,
 }
 
 /// A built volume update.
@@ -123,6 +141,13 @@ pub trait VolumeRuntime: Send + Sync + Debug {
     /// The particle column holding the current volume `V_p`, projected to the
     /// grid to normalise the density.
     fn volume_column(&self) -> Column;
+    /// The node velocity whose gradient [`update`](Self::update) wants in
+    /// [`VolumeContext::velocity_gradient`], if any. The cycle then computes
+    /// it within its grid → particle pass, which costs much less than a pass
+    /// of its own. The default is `None`.
+    fn wants_velocity_gradient(&self) -> Option<GradientVelocity> {
+        None
+    }
     /// Updates the particle volumes from the grid velocity gradient.
     fn update(
         &mut self,

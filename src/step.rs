@@ -14,8 +14,8 @@ use crate::error::{ScenarioError, SimulationError};
 use crate::grid::{Boundary, Grid, Stagger};
 use crate::particles::Particles;
 use crate::plugin::{
-    BuildContext, GridSolverRuntime, MagneticContext, MagneticRuntime, Observation, ProblemRuntime,
-    VolumeContext, VolumeRuntime,
+    BuildContext, GradientVelocity, GridSolverRuntime, MagneticContext, MagneticRuntime,
+    Observation, ProblemRuntime, VolumeContext, VolumeRuntime,
 };
 use crate::scenario::{EnergyShare, Scenario};
 use crate::state::{derive_primitives, FloorCounts, Floors, GridState};
@@ -114,6 +114,11 @@ struct Scratch {
     /// Node field of heat owed to particles, and its interpolation.
     heat_nodes: Vec<f64>,
     heat: Vec<f64>,
+    /// The velocity gradient at the particles, for a volume update that
+    /// asks for it: ∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y; and the time-centred node
+    /// velocity when that is the one differentiated.
+    grad: [Vec<f64>; 4],
+    centred: [Vec<f64>; 2],
     keep: Vec<bool>,
     /// Counting sort by cell: each particle's cell, the cells' offsets, the
     /// new order, and a column buffer.
@@ -681,6 +686,10 @@ impl Simulation {
                 dt,
                 step: self.step,
                 time: self.time,
+                velocity_gradient: vol.wants_velocity_gradient().map(|_| {
+                    let [a, b, c, d] = &self.scratch.grad;
+                    [a.as_slice(), b, c, d]
+                }),
             };
             vol.update(&ctx, &mut self.particles)?; // 5
             self.phases.volume += t0.elapsed().as_secs_f64();
@@ -737,6 +746,40 @@ impl Simulation {
         let p = &mut self.particles;
         let s = &self.state;
         let pos = (p.x.as_slice(), p.y.as_slice());
+        // The velocity gradient of a volume update comes with the node
+        // gather, same stencils: of its first two fields (the end-of-step
+        // velocity), or of two more (the time-centred velocity).
+        let want = self
+            .volume
+            .as_ref()
+            .and_then(|v| v.wants_velocity_gradient());
+        let [gux, guy, gvx, gvy] = &mut sc.grad;
+        for g in [&mut *gux, &mut *guy, &mut *gvx, &mut *gvy] {
+            g.resize(if want.is_some() { n } else { 0 }, 0.0);
+        }
+        let [cu, cv] = &mut sc.centred;
+        if want == Some(GradientVelocity::TimeCentred) {
+            cu.clear();
+            cu.extend(s.node_u.iter().zip(&s.node_ul).map(|(a, b)| 0.5 * (a + b)));
+            cv.clear();
+            cv.extend(s.node_v.iter().zip(&s.node_vl).map(|(a, b)| 0.5 * (a + b)));
+        }
+        let ng = if want.is_some() { 2 } else { 0 };
+        let mut grad_x = [gux.as_mut_slice(), gvx.as_mut_slice()];
+        let mut grad_y = [guy.as_mut_slice(), gvy.as_mut_slice()];
+        let (grad_x, grad_y) = (&mut grad_x[..ng], &mut grad_y[..ng]);
+        // The node fields: velocity and increments, then the heat, then the
+        // time-centred velocity, as present.
+        let mut fields: [&[f64]; 7] = [
+            &s.node_ul,
+            &s.node_vl,
+            &s.node_du,
+            &s.node_dv,
+            &[],
+            &[],
+            &[],
+        ];
+        let mut nf = 4;
         // Heat per unit mass owed to the particles, as one node field:
         // ½|Δu_n|² for the kinetic deficit (the particle's own part is added
         // below) plus the grid solver's limiter heat h_n. Interpolated with
@@ -755,29 +798,32 @@ impl Simulation {
                 kinetic + if limiter_heat { s.node_heat[k] } else { 0.0 }
             }));
             sc.heat.resize(n, 0.0);
-            // One pass over the particles for all five node fields.
-            self.transfers.gather(
-                &self.grid,
-                Stagger::Node,
-                pos,
-                &[
-                    &s.node_ul,
-                    &s.node_vl,
-                    &s.node_du,
-                    &s.node_dv,
-                    &sc.heat_nodes,
-                ],
-                &mut [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv, &mut sc.heat],
-            );
-        } else {
-            self.transfers.gather(
-                &self.grid,
-                Stagger::Node,
-                pos,
-                &[&s.node_ul, &s.node_vl, &s.node_du, &s.node_dv],
-                &mut [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv],
-            );
+            fields[nf] = &sc.heat_nodes;
+            nf += 1;
         }
+        let grad_from = match want {
+            Some(GradientVelocity::TimeCentred) => {
+                fields[nf] = cu;
+                fields[nf + 1] = cv;
+                nf += 2;
+                nf - 2
+            }
+            _ => 0,
+        };
+        // One pass over the particles for every node field.
+        let mut vals: [&mut [f64]; 5] =
+            [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv, &mut sc.heat];
+        let nvals = if extra_heat { 5 } else { 4 };
+        self.transfers.gather_with_gradient(
+            &self.grid,
+            Stagger::Node,
+            pos,
+            &fields[..nf],
+            &mut vals[..nvals],
+            grad_from,
+            grad_x,
+            grad_y,
+        );
         // The cell's work goes to its particles: the pressure part either in
         // proportion to each particle's internal energy (`adiabatic`: every
         // particle of a cell changes e by the same factor, as in an adiabatic

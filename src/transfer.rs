@@ -30,6 +30,26 @@ pub trait Spline1D: Send + Sync + Debug + 'static {
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]);
 }
 
+/// `(x.floor() as isize, x.floor())`, without the library call and the
+/// saturating conversion: equal values for every input (NaN, infinities and
+/// huge values go the slow way; -0 gives +0), for kernels' [`Spline1D::eval`].
+#[inline(always)]
+pub fn floor_split(x: f64) -> (isize, f64) {
+    if x.abs() < 4.0e15 {
+        // SAFETY: |x| < 4e15 < 2^63: the truncation is representable.
+        let t = unsafe { x.to_int_unchecked::<i64>() };
+        let tf = t as f64; // exact below 2^53
+        let below = tf > x; // truncation went up (negative non-integers)
+        (
+            (t - i64::from(below)) as isize,
+            tf - f64::from(u8::from(below)),
+        )
+    } else {
+        let f = x.floor();
+        (f as isize, f)
+    }
+}
+
 /// A source term of a deposit: `values[p] * scale[p]` (scale optional).
 #[derive(Debug, Clone, Copy)]
 pub struct Source<'a> {
@@ -87,6 +107,27 @@ pub trait Transfers: Send + Sync + Debug {
         fields: &[&[f64]],
         out: &mut [&mut [f64]],
     );
+    /// Values of the first `out.len()` fields and gradients of the
+    /// `out_x.len()` fields from `grad_from` on, in one pass over the
+    /// particles (the default calls [`Transfers::gather`] and
+    /// [`Transfers::gather_gradient`]). The values and gradients equal those
+    /// of the separate calls.
+    #[allow(clippy::too_many_arguments)]
+    fn gather_with_gradient(
+        &self,
+        grid: &Grid,
+        stagger: Stagger,
+        pos: (&[f64], &[f64]),
+        fields: &[&[f64]],
+        out: &mut [&mut [f64]],
+        grad_from: usize,
+        out_x: &mut [&mut [f64]],
+        out_y: &mut [&mut [f64]],
+    ) {
+        self.gather(grid, stagger, pos, &fields[..out.len()], out);
+        let g = &fields[grad_from..grad_from + out_x.len()];
+        self.gather_gradient(grid, stagger, pos, g, out_x, out_y);
+    }
     /// Gradient: `out_x[k][p] = Σ_g field_k[g] ∂W/∂x`, `out_y` likewise.
     fn gather_gradient(
         &self,
@@ -100,6 +141,13 @@ pub trait Transfers: Send + Sync + Debug {
 }
 
 /// Transfers for any [`Spline1D`].
+///
+/// The loops work on the fields interleaved point by point (`2·NP` values
+/// per grid point, two lanes at a time), so one stencil point of every field
+/// is one contiguous load, and the kernel weights are computed once per
+/// particle for all the fields of a pass. Each lane does exactly the
+/// arithmetic of a one-field loop, in the same order, so the results do not
+/// depend on how many fields share a pass.
 #[derive(Debug)]
 pub struct SplineTransfers<S>(PhantomData<S>);
 
@@ -111,7 +159,190 @@ impl<S> Default for SplineTransfers<S> {
 
 #[inline(always)]
 fn clamp_base(b: isize, len: usize, support: usize) -> usize {
-    b.clamp(0, (len - support) as isize) as usize
+    (b.max(0) as usize).min(len - support)
+}
+
+/// Lane pairs of one pass; more fields than `2 · MAX_PAIRS` are done in
+/// several passes.
+const MAX_PAIRS: usize = 4;
+/// Fields of one pass.
+const BATCH: usize = 2 * MAX_PAIRS;
+
+/// Runs `$body` with the constant `$np`, the number of lane pairs that holds
+/// `$nq` fields (1 to [`BATCH`]).
+macro_rules! with_pairs {
+    ($nq:expr, $np:ident, $body:expr) => {
+        match $nq.div_ceil(2) {
+            1 => {
+                const $np: usize = 1;
+                $body
+            }
+            2 => {
+                const $np: usize = 2;
+                $body
+            }
+            3 => {
+                const $np: usize = 3;
+                $body
+            }
+            _ => {
+                const $np: usize = MAX_PAIRS;
+                $body
+            }
+        }
+    };
+}
+
+/// Two `f64` lanes. Each operation rounds each lane exactly as the scalar
+/// operation does (no fused multiply-add), so results equal scalar code bit
+/// for bit.
+#[derive(Clone, Copy)]
+struct F2(Lanes);
+
+#[cfg(target_arch = "x86_64")]
+type Lanes = std::arch::x86_64::__m128d;
+#[cfg(not(target_arch = "x86_64"))]
+type Lanes = [f64; 2];
+
+#[cfg(target_arch = "x86_64")]
+impl F2 {
+    #[inline(always)]
+    fn splat(v: f64) -> F2 {
+        // SAFETY: SSE2 is part of every x86_64 target.
+        F2(unsafe { std::arch::x86_64::_mm_set1_pd(v) })
+    }
+    #[inline(always)]
+    fn zero() -> F2 {
+        // SAFETY: SSE2 is part of every x86_64 target.
+        F2(unsafe { std::arch::x86_64::_mm_setzero_pd() })
+    }
+    /// Lanes `s[i]`, `s[i + 1]`, unchecked.
+    ///
+    /// # Safety
+    /// `i + 1 < s.len()`.
+    #[inline(always)]
+    unsafe fn load_unchecked(s: &[f64], i: usize) -> F2 {
+        debug_assert!(i + 1 < s.len());
+        // SAFETY: the caller keeps `i + 1` inside `s`.
+        F2(unsafe { std::arch::x86_64::_mm_loadu_pd(s.as_ptr().add(i)) })
+    }
+    /// Writes the lanes to `s[i]`, `s[i + 1]`, unchecked.
+    ///
+    /// # Safety
+    /// `i + 1 < s.len()`.
+    #[inline(always)]
+    unsafe fn store_unchecked(self, s: &mut [f64], i: usize) {
+        debug_assert!(i + 1 < s.len());
+        // SAFETY: the caller keeps `i + 1` inside `s`.
+        unsafe { std::arch::x86_64::_mm_storeu_pd(s.as_mut_ptr().add(i), self.0) }
+    }
+    /// Lanes `s[i]`, `s[i + 1]`.
+    #[inline(always)]
+    fn load(s: &[f64], i: usize) -> F2 {
+        let pair = &s[i..i + 2];
+        // SAFETY: `pair` holds two f64; an unaligned load reads exactly them.
+        F2(unsafe { std::arch::x86_64::_mm_loadu_pd(pair.as_ptr()) })
+    }
+    /// Writes the lanes to `s[i]`, `s[i + 1]`.
+    #[inline(always)]
+    fn store(self, s: &mut [f64], i: usize) {
+        let pair = &mut s[i..i + 2];
+        // SAFETY: `pair` holds two f64; an unaligned store writes exactly them.
+        unsafe { std::arch::x86_64::_mm_storeu_pd(pair.as_mut_ptr(), self.0) }
+    }
+    #[inline(always)]
+    fn add(self, o: F2) -> F2 {
+        // SAFETY: SSE2 is part of every x86_64 target.
+        F2(unsafe { std::arch::x86_64::_mm_add_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn mul(self, o: F2) -> F2 {
+        // SAFETY: SSE2 is part of every x86_64 target.
+        F2(unsafe { std::arch::x86_64::_mm_mul_pd(self.0, o.0) })
+    }
+    #[inline(always)]
+    fn lanes(self) -> [f64; 2] {
+        let mut out = [0.0; 2];
+        self.store(&mut out, 0);
+        out
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+impl F2 {
+    #[inline(always)]
+    fn splat(v: f64) -> F2 {
+        F2([v, v])
+    }
+    #[inline(always)]
+    fn zero() -> F2 {
+        F2([0.0, 0.0])
+    }
+    #[inline(always)]
+    fn load(s: &[f64], i: usize) -> F2 {
+        F2([s[i], s[i + 1]])
+    }
+    #[inline(always)]
+    unsafe fn load_unchecked(s: &[f64], i: usize) -> F2 {
+        F2::load(s, i)
+    }
+    #[inline(always)]
+    unsafe fn store_unchecked(self, s: &mut [f64], i: usize) {
+        self.store(s, i)
+    }
+    #[inline(always)]
+    fn store(self, s: &mut [f64], i: usize) {
+        s[i] = self.0[0];
+        s[i + 1] = self.0[1];
+    }
+    #[inline(always)]
+    fn add(self, o: F2) -> F2 {
+        F2([self.0[0] + o.0[0], self.0[1] + o.0[1]])
+    }
+    #[inline(always)]
+    fn mul(self, o: F2) -> F2 {
+        F2([self.0[0] * o.0[0], self.0[1] * o.0[1]])
+    }
+    #[inline(always)]
+    fn lanes(self) -> [f64; 2] {
+        self.0
+    }
+}
+
+thread_local! {
+    /// This thread's reusable copy of the interleaved fields of a gather.
+    static INTERLEAVED: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` with this thread's scratch vector, or with a fresh one when a
+/// call further up this thread's stack holds it (a gather run inside a
+/// rayon task that this thread stole while waiting in another gather).
+fn with_scratch<R>(f: impl FnOnce(&mut Vec<f64>) -> R) -> R {
+    INTERLEAVED.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut v) => f(&mut v),
+        Err(_) => f(&mut Vec::new()),
+    })
+}
+
+/// Grid points per block of the interleaving and de-interleaving loops.
+const POINTS: usize = 4096;
+
+/// Copies `fields` (at most [`BATCH`], all of one length) into `il`, `l`
+/// values per grid point; lanes past the fields are zero.
+fn interleave(fields: &[&[f64]], l: usize, il: &mut Vec<f64>) {
+    let len = fields[0].len();
+    il.clear();
+    il.resize(len * l, 0.0);
+    il.par_chunks_mut(l * POINTS)
+        .enumerate()
+        .for_each(|(c, block)| {
+            let base = c * POINTS;
+            for (g, point) in block.chunks_exact_mut(l).enumerate() {
+                for (v, f) in point.iter_mut().zip(fields) {
+                    *v = f[base + g];
+                }
+            }
+        });
 }
 
 /// Splits every output slice into [`CHUNK`]-sized pieces, grouped per chunk.
@@ -126,6 +357,296 @@ fn chunked<'a>(outs: &'a mut [&mut [f64]], n: usize) -> Vec<Vec<&'a mut [f64]>> 
     per_chunk
 }
 
+/// Output pieces of one chunk: values of the first `vals.len()` fields of
+/// a batch, x and y derivatives of the `gx.len()` from `g0` on.
+struct Pieces<'a> {
+    len: usize,
+    vals: Vec<&'a mut [f64]>,
+    g0: usize,
+    gx: Vec<&'a mut [f64]>,
+    gy: Vec<&'a mut [f64]>,
+}
+
+/// The output pieces of every chunk: `n` particles, values, derivatives
+/// (from field `g0` of the batch on).
+fn pieces<'a>(
+    n: usize,
+    vals: &'a mut [&mut [f64]],
+    g0: usize,
+    gx: &'a mut [&mut [f64]],
+    gy: &'a mut [&mut [f64]],
+) -> Vec<Pieces<'a>> {
+    let nchunks = n.div_ceil(CHUNK);
+    let split = |outs: &'a mut [&mut [f64]]| {
+        let mut per = chunked(outs, n);
+        per.resize_with(nchunks, Vec::new);
+        per
+    };
+    let (v, x, y) = (split(vals), split(gx), split(gy));
+    v.into_iter()
+        .zip(x)
+        .zip(y)
+        .enumerate()
+        .map(|(c, ((vals, gx), gy))| Pieces {
+            len: CHUNK.min(n - c * CHUNK),
+            vals,
+            g0,
+            gx,
+            gy,
+        })
+        .collect()
+}
+
+/// Splits off and returns the first `k` outputs (or all there are).
+fn take_front<'a, 'b>(o: &mut &'a mut [&'b mut [f64]], k: usize) -> &'a mut [&'b mut [f64]] {
+    let k = k.min(o.len());
+    let (head, tail) = std::mem::take(o).split_at_mut(k);
+    *o = tail;
+    head
+}
+
+/// Particles whose stencils are computed together, before any field is
+/// touched: the weights of a block are independent of each other, so the
+/// processor overlaps their computation, and the field loops that follow
+/// start from weights already in the first-level cache.
+const BLOCK: usize = 64;
+
+/// The stencils of up to [`BLOCK`] particles: base storage index per axis,
+/// weights and derivatives.
+struct Stencils {
+    i0: [usize; BLOCK],
+    j0: [usize; BLOCK],
+    wx: [[f64; 4]; BLOCK],
+    wy: [[f64; 4]; BLOCK],
+    dwx: [[f64; 4]; BLOCK],
+    dwy: [[f64; 4]; BLOCK],
+}
+
+impl Stencils {
+    /// On the stack (about 9 kB): no allocation per chunk.
+    fn new() -> Stencils {
+        Stencils {
+            i0: [0; BLOCK],
+            j0: [0; BLOCK],
+            wx: [[0.0; 4]; BLOCK],
+            wy: [[0.0; 4]; BLOCK],
+            dwx: [[0.0; 4]; BLOCK],
+            dwy: [[0.0; 4]; BLOCK],
+        }
+    }
+
+    /// Fills the stencils of particles `start..start + len` (`len <= BLOCK`),
+    /// the derivatives only when `DERIV`; row bases relative to `jmin` and
+    /// at most `jspan`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn fill<S: Spline1D, const DERIV: bool>(
+        &mut self,
+        grid: &Grid,
+        stagger: Stagger,
+        (x, y): (&[f64], &[f64]),
+        start: usize,
+        len: usize,
+        (nxs, nys): (usize, usize),
+        (jmin, jspan): (usize, usize),
+    ) {
+        let (ax, ay) = (&grid.x, &grid.y);
+        let (xs, ys) = (&x[start..start + len], &y[start..start + len]);
+        for k in 0..len.min(BLOCK) {
+            let (bx, wx, dwx) = S::eval(ax.coord(xs[k], stagger));
+            let (by, wy, dwy) = S::eval(ay.coord(ys[k], stagger));
+            self.i0[k] = clamp_base(bx, nxs, S::SUPPORT);
+            // Inside the band `jmin..=jmax` of a deposit (see there), or
+            // clamped into it: either way inside its buffer.
+            self.j0[k] = clamp_base(by, nys, S::SUPPORT)
+                .saturating_sub(jmin)
+                .min(jspan);
+            self.wx[k] = wx;
+            self.wy[k] = wy;
+            if DERIV {
+                self.dwx[k] = dwx;
+                self.dwy[k] = dwy;
+            }
+        }
+    }
+}
+
+// The stencil loops index several arrays by the same constant-bound
+// counter; the compiler unrolls them.
+#[allow(clippy::needless_range_loop)]
+impl<S: Spline1D> SplineTransfers<S> {
+    /// Interpolates and differentiates at most [`BATCH`] interleaved
+    /// fields, `2·NP` values per grid point.
+    fn gather_batch<const NP: usize>(
+        grid: &Grid,
+        stagger: Stagger,
+        pos: (&[f64], &[f64]),
+        il: &[f64],
+        chunks: Vec<Pieces>,
+    ) {
+        let (nxs, nys) = grid.dims(stagger);
+        // Every stencil point of a clamped base lies inside the grid, so the
+        // unchecked loads of `gather_chunk` stay in `il`.
+        assert!(il.len() >= nxs * nys * 2 * NP && nxs >= S::SUPPORT && nys >= S::SUPPORT);
+        chunks
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(c, mut pieces)| {
+                if pieces.gx.is_empty() {
+                    Self::gather_chunk::<NP, false>(grid, stagger, pos, il, c, &mut pieces)
+                } else {
+                    Self::gather_chunk::<NP, true>(grid, stagger, pos, il, c, &mut pieces)
+                }
+            });
+    }
+
+    /// One chunk of [`Self::gather_batch`]; derivatives only when `GRAD`.
+    #[inline(always)]
+    fn gather_chunk<const NP: usize, const GRAD: bool>(
+        grid: &Grid,
+        stagger: Stagger,
+        pos: (&[f64], &[f64]),
+        il: &[f64],
+        c: usize,
+        out: &mut Pieces,
+    ) {
+        let dims = grid.dims(stagger);
+        let (nxs, nys) = dims;
+        let (idx, idy) = (1.0 / grid.x.d, 1.0 / grid.y.d);
+        let l = 2 * NP;
+        let mut st = Stencils::new();
+        for block in (0..out.len).step_by(BLOCK) {
+            let bl = BLOCK.min(out.len - block);
+            let start = c * CHUNK + block;
+            st.fill::<S, GRAD>(grid, stagger, pos, start, bl, dims, (0, nys - S::SUPPORT));
+            for k in 0..bl {
+                let (i0, j0) = (st.i0[k], st.j0[k]);
+                let (wx, wy) = (&st.wx[k], &st.wy[k]);
+                let (dwx, dwy) = (&st.dwx[k], &st.dwy[k]);
+                // Values: Σ_b wy (Σ_a wx f); derivatives: Σ_b wy (Σ_a dwx f)
+                // and Σ_b dwy (Σ_a wx f).
+                let mut acc = [F2::zero(); NP];
+                let mut sx = [F2::zero(); NP];
+                let mut sy = [F2::zero(); NP];
+                for b in 0..S::SUPPORT {
+                    let at = ((j0 + b) * nxs + i0) * l;
+                    let mut r = [F2::zero(); NP];
+                    let mut rx = [F2::zero(); NP];
+                    for a in 0..S::SUPPORT {
+                        let w = F2::splat(wx[a]);
+                        let dw = F2::splat(dwx[a]);
+                        for q in 0..NP {
+                            // SAFETY: in the grid (checked by the caller).
+                            let f = unsafe { F2::load_unchecked(il, at + a * l + 2 * q) };
+                            r[q] = r[q].add(w.mul(f));
+                            if GRAD {
+                                rx[q] = rx[q].add(dw.mul(f));
+                            }
+                        }
+                    }
+                    let w = F2::splat(wy[b]);
+                    let dw = F2::splat(dwy[b]);
+                    for q in 0..NP {
+                        acc[q] = acc[q].add(w.mul(r[q]));
+                        if GRAD {
+                            sx[q] = sx[q].add(w.mul(rx[q]));
+                            sy[q] = sy[q].add(dw.mul(r[q]));
+                        }
+                    }
+                }
+                for (q, o) in out.vals.iter_mut().enumerate() {
+                    o[block + k] = acc[q / 2].lanes()[q % 2];
+                }
+                if GRAD {
+                    let g0 = out.g0;
+                    for (q, (ox, oy)) in out.gx.iter_mut().zip(out.gy.iter_mut()).enumerate() {
+                        let q = g0 + q;
+                        ox[block + k] = sx[q / 2].lanes()[q % 2] * idx;
+                        oy[block + k] = sy[q / 2].lanes()[q % 2] * idy;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Deposits at most [`BATCH`] sources into per-chunk interleaved
+    /// buffers (`2·NP` values per grid point) over the band of rows each
+    /// chunk touches.
+    fn deposit_batch<const NP: usize>(
+        grid: &Grid,
+        stagger: Stagger,
+        pos: (&[f64], &[f64]),
+        sources: &[Source],
+        ws: &mut DepositWorkspace,
+    ) {
+        let n = pos.0.len();
+        let dims = grid.dims(stagger);
+        let (nxs, nys) = dims;
+        let nchunks = n.div_ceil(CHUNK);
+        let l = 2 * NP;
+        let ay = &grid.y;
+        assert!(nxs >= S::SUPPORT && nys >= S::SUPPORT);
+        ws.bufs[..nchunks]
+            .par_iter_mut()
+            .zip(ws.bands[..nchunks].par_iter_mut())
+            .enumerate()
+            .for_each(|(c, (buf, band))| {
+                let range = c * CHUNK..n.min((c + 1) * CHUNK);
+                // The band of rows: a clamped base never decreases with y,
+                // so the lowest and highest y give the first and last row
+                // (NaN positions are left out here and clamped into the band
+                // by `fill`).
+                let (ylo, yhi) = pos.1[range.clone()]
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                        (lo.min(v), hi.max(v))
+                    });
+                let base = |v: f64| clamp_base(S::eval(ay.coord(v, stagger)).0, nys, S::SUPPORT);
+                let jmin = base(ylo);
+                let jmax = base(yhi).max(jmin);
+                let rows = jmax + S::SUPPORT - jmin;
+                buf.clear();
+                buf.resize(rows * nxs * l, 0.0);
+                let mut st = Stencils::new();
+                for start in range.clone().step_by(BLOCK) {
+                    let bl = BLOCK.min(range.end - start);
+                    st.fill::<S, false>(grid, stagger, pos, start, bl, dims, (jmin, jmax - jmin));
+                    for k in 0..bl {
+                        let p = start + k;
+                        let (i0, j0) = (st.i0[k], st.j0[k]);
+                        let (wx, wy) = (&st.wx[k], &st.wy[k]);
+                        let mut val = [0.0; BATCH];
+                        for (v, src) in val.iter_mut().zip(sources) {
+                            *v = match src.scale {
+                                Some(s) => src.values[p] * s[p],
+                                None => src.values[p],
+                            };
+                        }
+                        let val: [F2; NP] = std::array::from_fn(|q| F2::load(&val, 2 * q));
+                        for b in 0..S::SUPPORT {
+                            let wyb = F2::splat(wy[b]);
+                            let wv: [F2; NP] = std::array::from_fn(|q| wyb.mul(val[q]));
+                            let at = ((j0 + b) * nxs + i0) * l;
+                            for a in 0..S::SUPPORT {
+                                let w = F2::splat(wx[a]);
+                                for q in 0..NP {
+                                    let i = at + a * l + 2 * q;
+                                    // SAFETY: rows j0..j0 + SUPPORT and columns
+                                    // i0..i0 + SUPPORT lie in the band's buffer.
+                                    unsafe {
+                                        let sum = F2::load_unchecked(buf, i).add(w.mul(wv[q]));
+                                        sum.store_unchecked(buf, i);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+                *band = (jmin, rows);
+            });
+    }
+}
+
 impl<S: Spline1D> Transfers for SplineTransfers<S> {
     fn support(&self) -> usize {
         S::SUPPORT
@@ -135,74 +656,40 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
         &self,
         grid: &Grid,
         stagger: Stagger,
-        (x, y): (&[f64], &[f64]),
+        pos: (&[f64], &[f64]),
         sources: &[Source],
         out: &mut [&mut [f64]],
         ws: &mut DepositWorkspace,
     ) {
-        let n = x.len();
-        let nq = sources.len();
-        let (nxs, nys) = grid.dims(stagger);
+        let n = pos.0.len();
+        let nxs = grid.dims(stagger).0;
         let nchunks = n.div_ceil(CHUNK);
         if ws.bufs.len() < nchunks {
             ws.bufs.resize_with(nchunks, Vec::new);
             ws.bands.resize(nchunks, (0, 0));
         }
-        let (ax, ay) = (&grid.x, &grid.y);
-        ws.bufs[..nchunks]
-            .par_iter_mut()
-            .zip(ws.bands[..nchunks].par_iter_mut())
-            .enumerate()
-            .for_each(|(c, (buf, band))| {
-                let range = c * CHUNK..n.min((c + 1) * CHUNK);
-                let (mut jmin, mut jmax) = (usize::MAX, 0);
-                for p in range.clone() {
-                    let j = clamp_base(S::eval(ay.coord(y[p], stagger)).0, nys, S::SUPPORT);
-                    jmin = jmin.min(j);
-                    jmax = jmax.max(j);
-                }
-                let rows = jmax + S::SUPPORT - jmin;
-                let len = rows * nxs;
-                buf.clear();
-                buf.resize(nq * len, 0.0);
-                for p in range {
-                    let (bx, wx, _) = S::eval(ax.coord(x[p], stagger));
-                    let (by, wy, _) = S::eval(ay.coord(y[p], stagger));
-                    let i0 = clamp_base(bx, nxs, S::SUPPORT);
-                    let j0 = clamp_base(by, nys, S::SUPPORT) - jmin;
-                    for (q, src) in sources.iter().enumerate() {
-                        let val = match src.scale {
-                            Some(s) => src.values[p] * s[p],
-                            None => src.values[p],
-                        };
-                        let bq = &mut buf[q * len..(q + 1) * len];
-                        for b in 0..S::SUPPORT {
-                            let wyv = wy[b] * val;
-                            let row =
-                                &mut bq[(j0 + b) * nxs + i0..(j0 + b) * nxs + i0 + S::SUPPORT];
-                            for a in 0..S::SUPPORT {
-                                row[a] += wx[a] * wyv;
+        for (sources, out) in sources.chunks(BATCH).zip(out.chunks_mut(BATCH)) {
+            let l = with_pairs!(sources.len(), NP, {
+                Self::deposit_batch::<NP>(grid, stagger, pos, sources, ws);
+                2 * NP
+            });
+            // Each output point sums the chunk buffers in chunk order.
+            let bufs = &ws.bufs[..nchunks];
+            let bands = &ws.bands[..nchunks];
+            for (q, o) in out.iter_mut().enumerate() {
+                o.par_chunks_mut(nxs).enumerate().for_each(|(j, row)| {
+                    row.iter_mut().for_each(|v| *v = 0.0);
+                    for (buf, &(j0, rows)) in bufs.iter().zip(bands) {
+                        if j >= j0 && j < j0 + rows {
+                            let at = (j - j0) * nxs * l;
+                            let src = &buf[at..at + nxs * l];
+                            for (d, s) in row.iter_mut().zip(src.chunks_exact(l)) {
+                                *d += s[q];
                             }
                         }
                     }
-                }
-                *band = (jmin, rows);
-            });
-        let bufs = &ws.bufs[..nchunks];
-        let bands = &ws.bands[..nchunks];
-        for (q, o) in out.iter_mut().enumerate() {
-            o.par_chunks_mut(nxs).enumerate().for_each(|(j, row)| {
-                row.iter_mut().for_each(|v| *v = 0.0);
-                for (buf, &(j0, rows)) in bufs.iter().zip(bands) {
-                    if j >= j0 && j < j0 + rows {
-                        let len = rows * nxs;
-                        let src = &buf[q * len + (j - j0) * nxs..q * len + (j - j0 + 1) * nxs];
-                        for (d, s) in row.iter_mut().zip(src) {
-                            *d += s;
-                        }
-                    }
-                }
-            });
+                });
+            }
         }
     }
 
@@ -210,81 +697,293 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
         &self,
         grid: &Grid,
         stagger: Stagger,
-        (x, y): (&[f64], &[f64]),
+        pos: (&[f64], &[f64]),
         fields: &[&[f64]],
         out: &mut [&mut [f64]],
     ) {
-        let n = x.len();
-        let (nxs, nys) = grid.dims(stagger);
-        let (ax, ay) = (&grid.x, &grid.y);
-        chunked(out, n)
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(c, mut outs)| {
-                let start = c * CHUNK;
-                for k in 0..outs[0].len() {
-                    let p = start + k;
-                    let (bx, wx, _) = S::eval(ax.coord(x[p], stagger));
-                    let (by, wy, _) = S::eval(ay.coord(y[p], stagger));
-                    let i0 = clamp_base(bx, nxs, S::SUPPORT);
-                    let j0 = clamp_base(by, nys, S::SUPPORT);
-                    for (f, o) in fields.iter().zip(outs.iter_mut()) {
-                        let mut acc = 0.0;
-                        for b in 0..S::SUPPORT {
-                            let row = &f[(j0 + b) * nxs + i0..(j0 + b) * nxs + i0 + S::SUPPORT];
-                            let mut r = 0.0;
-                            for a in 0..S::SUPPORT {
-                                r += wx[a] * row[a];
-                            }
-                            acc += wy[b] * r;
-                        }
-                        o[k] = acc;
-                    }
-                }
-            });
+        self.gather_with_gradient(grid, stagger, pos, fields, out, 0, &mut [], &mut []);
     }
 
     fn gather_gradient(
         &self,
         grid: &Grid,
         stagger: Stagger,
-        (x, y): (&[f64], &[f64]),
+        pos: (&[f64], &[f64]),
         fields: &[&[f64]],
         out_x: &mut [&mut [f64]],
         out_y: &mut [&mut [f64]],
     ) {
-        let n = x.len();
-        let (nxs, nys) = grid.dims(stagger);
-        let (ax, ay) = (&grid.x, &grid.y);
-        let (idx, idy) = (1.0 / ax.d, 1.0 / ay.d);
-        chunked(out_x, n)
-            .into_par_iter()
-            .zip(chunked(out_y, n).into_par_iter())
-            .enumerate()
-            .for_each(|(c, (mut gx, mut gy))| {
-                let start = c * CHUNK;
-                for k in 0..gx[0].len() {
-                    let p = start + k;
-                    let (bx, wx, dwx) = S::eval(ax.coord(x[p], stagger));
-                    let (by, wy, dwy) = S::eval(ay.coord(y[p], stagger));
-                    let i0 = clamp_base(bx, nxs, S::SUPPORT);
-                    let j0 = clamp_base(by, nys, S::SUPPORT);
-                    for (q, f) in fields.iter().enumerate() {
-                        let (mut sx, mut sy) = (0.0, 0.0);
-                        for b in 0..S::SUPPORT {
-                            let row = &f[(j0 + b) * nxs + i0..(j0 + b) * nxs + i0 + S::SUPPORT];
-                            let (mut rx, mut ry) = (0.0, 0.0);
-                            for a in 0..S::SUPPORT {
-                                rx += dwx[a] * row[a];
-                                ry += wx[a] * row[a];
-                            }
-                            sx += wy[b] * rx;
-                            sy += dwy[b] * ry;
+        self.gather_with_gradient(grid, stagger, pos, fields, &mut [], 0, out_x, out_y);
+    }
+
+    fn gather_with_gradient(
+        &self,
+        grid: &Grid,
+        stagger: Stagger,
+        pos: (&[f64], &[f64]),
+        fields: &[&[f64]],
+        out: &mut [&mut [f64]],
+        grad_from: usize,
+        out_x: &mut [&mut [f64]],
+        out_y: &mut [&mut [f64]],
+    ) {
+        let n = pos.0.len();
+        let (nv, ng) = (out.len(), out_x.len());
+        assert!(nv <= fields.len() && grad_from + ng <= fields.len());
+        assert_eq!(ng, out_y.len(), "one y derivative per x derivative");
+        if n == 0 {
+            return;
+        }
+        // Batches of fields; each takes the outputs that fall in it.
+        let mut rest = (out, out_x, out_y);
+        for (b, fields) in fields.chunks(BATCH).enumerate() {
+            let (lo, hi) = (b * BATCH, b * BATCH + fields.len());
+            let v = take_front(&mut rest.0, nv.min(hi).saturating_sub(lo));
+            let (g_lo, g_hi) = (grad_from.max(lo), (grad_from + ng).min(hi));
+            let k = g_hi.saturating_sub(g_lo);
+            let (x, y) = (take_front(&mut rest.1, k), take_front(&mut rest.2, k));
+            if v.is_empty() && x.is_empty() {
+                continue;
+            }
+            let chunks = pieces(n, v, g_lo.saturating_sub(lo), x, y);
+            with_scratch(|il| {
+                with_pairs!(fields.len(), NP, {
+                    interleave(fields, 2 * NP, il);
+                    Self::gather_batch::<NP>(grid, stagger, pos, il, chunks)
+                })
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{Axis, Boundary};
+    use crate::plugins::kernel::{Cubic, Linear, Quadratic};
+
+    /// The transfers written plainly, one field and one particle at a time,
+    /// with the arithmetic in the order the fast loops promise.
+    struct Plain<'a, S: Spline1D>(&'a Grid, Stagger, PhantomData<S>);
+
+    impl<S: Spline1D> Plain<'_, S> {
+        fn stencil(&self, x: f64, y: f64) -> (usize, usize, [[f64; 4]; 4]) {
+            let (nxs, nys) = self.0.dims(self.1);
+            let (bx, wx, dwx) = S::eval(self.0.x.coord(x, self.1));
+            let (by, wy, dwy) = S::eval(self.0.y.coord(y, self.1));
+            let i0 = clamp_base(bx, nxs, S::SUPPORT);
+            let j0 = clamp_base(by, nys, S::SUPPORT);
+            (i0, j0, [wx, wy, dwx, dwy])
+        }
+        fn deposit(&self, x: &[f64], y: &[f64], vals: &[f64]) -> Vec<f64> {
+            let (nxs, nys) = self.0.dims(self.1);
+            let mut chunks = Vec::new();
+            for c in 0..x.len().div_ceil(CHUNK) {
+                let mut buf = vec![0.0; nxs * nys];
+                for p in c * CHUNK..x.len().min((c + 1) * CHUNK) {
+                    let (i0, j0, [wx, wy, ..]) = self.stencil(x[p], y[p]);
+                    for b in 0..S::SUPPORT {
+                        let wyv = wy[b] * vals[p];
+                        for a in 0..S::SUPPORT {
+                            buf[(j0 + b) * nxs + i0 + a] += wx[a] * wyv;
                         }
-                        gx[q][k] = sx * idx;
-                        gy[q][k] = sy * idy;
                     }
                 }
-            });
+                chunks.push(buf);
+            }
+            (0..nxs * nys)
+                .map(|g| chunks.iter().fold(0.0, |acc, c| acc + c[g]))
+                .collect()
+        }
+        fn gather(&self, x: f64, y: f64, f: &[f64]) -> [f64; 3] {
+            let nxs = self.0.dims(self.1).0;
+            let (i0, j0, [wx, wy, dwx, dwy]) = self.stencil(x, y);
+            let (mut v, mut sx, mut sy) = (0.0, 0.0, 0.0);
+            for b in 0..S::SUPPORT {
+                let (mut r, mut rx) = (0.0, 0.0);
+                for a in 0..S::SUPPORT {
+                    let g = f[(j0 + b) * nxs + i0 + a];
+                    r += wx[a] * g;
+                    rx += dwx[a] * g;
+                }
+                v += wy[b] * r;
+                sx += wy[b] * rx;
+                sy += dwy[b] * r;
+            }
+            [v, sx * (1.0 / self.0.x.d), sy * (1.0 / self.0.y.d)]
+        }
+    }
+
+    /// `floor_split` agrees with `floor` (and `floor as isize`) everywhere:
+    /// integers, values just beside them, negatives, the fast path's edge,
+    /// huge values, infinities and NaN.
+    #[test]
+    fn floor_split_equals_floor() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            4.0e15,
+            -4.0e15,
+            1e300,
+            -1e300,
+        ];
+        for k in -50..50 {
+            let v = k as f64 * 0.5;
+            xs.extend([v, v.next_up(), v.next_down(), v + 1e-9, v - 1e-9]);
+        }
+        for e in [1e3, 1e9, 3.9e15, 4.1e15, 9.1e18, 9.3e18] {
+            xs.extend([e, -e, e + 0.5, -e - 0.5]);
+        }
+        for x in xs {
+            let (i, f) = floor_split(x);
+            let want = x.floor();
+            assert!(
+                f == want || (f.is_nan() && want.is_nan()),
+                "{x}: {f} against {want}"
+            );
+            assert_eq!(i, want as isize, "{x}");
+        }
+    }
+
+    /// Every field of a many-field transfer equals the plain one-field
+    /// transfer bit for bit: for each order, both lattices, periodic and
+    /// wall axes, 1 to 11 fields (odd counts, and more than one pass), and
+    /// several deposit chunks, with particles outside the grid clamped.
+    #[test]
+    fn many_fields_equal_plain_transfers_bit_for_bit() {
+        fn check<S: Spline1D>() {
+            let t = SplineTransfers::<S>::default();
+            let grid = Grid::new(
+                Axis::new(12, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+                Axis::new(9, -0.5, 0.4, Boundary::Wall, Boundary::Outflow),
+            );
+            let n = 5 * CHUNK + 123;
+            let mut seed = 0x2545_f491_4f6c_dd1du64;
+            let mut rnd = move || {
+                seed ^= seed << 13;
+                seed ^= seed >> 7;
+                seed ^= seed << 17;
+                (seed >> 11) as f64 / (1u64 << 53) as f64
+            };
+            // The first chunks in random order (each covers the whole grid,
+            // so a point sums several chunks), the rest sorted in y (each
+            // chunk covers a band of rows); a few outside the domain.
+            let mut y: Vec<f64> = (0..n).map(|_| -0.6 + 1.1 * rnd()).collect();
+            y[3 * CHUNK..].sort_by(f64::total_cmp);
+            let x: Vec<f64> = (0..n).map(|_| -0.1 + 1.2 * rnd()).collect();
+            for st in [Stagger::Node, Stagger::Cell] {
+                let plain = Plain::<S>(&grid, st, PhantomData);
+                let len = grid.field(st).len();
+                for nq in [1usize, 2, 3, 4, 5, 8, 9, 11] {
+                    let vals: Vec<Vec<f64>> = (0..nq)
+                        .map(|_| (0..n).map(|_| rnd() - 0.3).collect())
+                        .collect();
+                    let scale: Vec<f64> = (0..n).map(|_| 0.5 + rnd()).collect();
+                    let sources: Vec<Source> = vals
+                        .iter()
+                        .enumerate()
+                        .map(|(q, v)| {
+                            if q % 2 == 1 {
+                                Source::scaled(v, &scale)
+                            } else {
+                                Source::plain(v)
+                            }
+                        })
+                        .collect();
+                    let mut outs: Vec<Vec<f64>> = (0..nq).map(|_| vec![7.0; len]).collect();
+                    let mut refs: Vec<&mut [f64]> =
+                        outs.iter_mut().map(|o| o.as_mut_slice()).collect();
+                    t.deposit(
+                        &grid,
+                        st,
+                        (&x, &y),
+                        &sources,
+                        &mut refs,
+                        &mut DepositWorkspace::default(),
+                    );
+                    for (q, o) in outs.iter().enumerate() {
+                        let v: Vec<f64> = if q % 2 == 1 {
+                            vals[q].iter().zip(&scale).map(|(a, b)| a * b).collect()
+                        } else {
+                            vals[q].clone()
+                        };
+                        let want = plain.deposit(&x, &y, &v);
+                        assert!(
+                            o.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                            "deposit, {st:?}, field {q} of {nq}"
+                        );
+                    }
+                    // Gather and differentiate the deposited fields.
+                    let fields: Vec<&[f64]> = outs.iter().map(|o| o.as_slice()).collect();
+                    let mut v: Vec<Vec<f64>> = (0..nq).map(|_| vec![0.0; n]).collect();
+                    let mut gx = v.clone();
+                    let mut gy = v.clone();
+                    {
+                        let mut vr: Vec<&mut [f64]> = v.iter_mut().map(|o| &mut o[..]).collect();
+                        t.gather(&grid, st, (&x, &y), &fields, &mut vr);
+                        let mut xr: Vec<&mut [f64]> = gx.iter_mut().map(|o| &mut o[..]).collect();
+                        let mut yr: Vec<&mut [f64]> = gy.iter_mut().map(|o| &mut o[..]).collect();
+                        t.gather_gradient(&grid, st, (&x, &y), &fields, &mut xr, &mut yr);
+                    }
+                    // One pass for values of the first fields and gradients
+                    // of some from `g0` on (across a batch boundary when
+                    // there are more than 8) gives the same bits.
+                    let ng = nq.div_ceil(2);
+                    let g0 = nq - ng;
+                    let nv = (nq - 1).max(1);
+                    let mut v2: Vec<Vec<f64>> = (0..nv).map(|_| vec![0.0; n]).collect();
+                    let (mut gx2, mut gy2) = (v2[..ng].to_vec(), v2[..ng].to_vec());
+                    {
+                        let mut vr: Vec<&mut [f64]> = v2.iter_mut().map(|o| &mut o[..]).collect();
+                        let mut xr: Vec<&mut [f64]> = gx2.iter_mut().map(|o| &mut o[..]).collect();
+                        let mut yr: Vec<&mut [f64]> = gy2.iter_mut().map(|o| &mut o[..]).collect();
+                        t.gather_with_gradient(
+                            &grid,
+                            st,
+                            (&x, &y),
+                            &fields,
+                            &mut vr,
+                            g0,
+                            &mut xr,
+                            &mut yr,
+                        );
+                    }
+                    let bits = |a: &[Vec<f64>]| -> Vec<u64> {
+                        a.iter().flatten().map(|v| v.to_bits()).collect()
+                    };
+                    assert_eq!(
+                        bits(&v2),
+                        bits(&v[..nv]),
+                        "fused values, {st:?}, {nq} fields"
+                    );
+                    assert_eq!(
+                        bits(&gx2),
+                        bits(&gx[g0..]),
+                        "fused x derivatives, {st:?}, {nq} fields"
+                    );
+                    assert_eq!(
+                        bits(&gy2),
+                        bits(&gy[g0..]),
+                        "fused y derivatives, {st:?}, {nq} fields"
+                    );
+                    for q in 0..nq {
+                        for p in 0..n {
+                            let want = plain.gather(x[p], y[p], fields[q]);
+                            let got = [v[q][p], gx[q][p], gy[q][p]];
+                            assert!(
+                                got.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                                "gather, {st:?}, field {q} of {nq}, particle {p}: {got:?} against {want:?}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        check::<Linear>();
+        check::<Quadratic>();
+        check::<Cubic>();
     }
 }

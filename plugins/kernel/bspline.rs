@@ -4,7 +4,7 @@
 use crate::error::ScenarioError;
 use crate::plugin::Kernel;
 use crate::register_plugin;
-use crate::transfer::{Spline1D, SplineTransfers, Transfers};
+use crate::transfer::{floor_split, Spline1D, SplineTransfers, Transfers};
 use serde::{Deserialize, Serialize};
 
 /// `{"type": "bspline", "order": 2}`.
@@ -54,9 +54,9 @@ impl Spline1D for Linear {
     const SUPPORT: usize = 2;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let f = xi.floor();
+        let (i, f) = floor_split(xi);
         let t = xi - f;
-        (f as isize, [1.0 - t, t, 0.0, 0.0], [-1.0, 1.0, 0.0, 0.0])
+        (i, [1.0 - t, t, 0.0, 0.0], [-1.0, 1.0, 0.0, 0.0])
     }
 }
 
@@ -64,12 +64,12 @@ impl Spline1D for Quadratic {
     const SUPPORT: usize = 3;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let c = (xi + 0.5).floor();
+        let (i, c) = floor_split(xi + 0.5);
         let d = xi - c; // in [-1/2, 1/2)
         let a = 0.5 - d;
         let b = 0.5 + d;
         (
-            c as isize - 1,
+            i - 1,
             [0.5 * a * a, 0.75 - d * d, 0.5 * b * b, 0.0],
             [-a, -2.0 * d, b, 0.0],
         )
@@ -80,14 +80,14 @@ impl Spline1D for Cubic {
     const SUPPORT: usize = 4;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let f = xi.floor();
+        let (i, f) = floor_split(xi);
         let t = xi - f; // in [0, 1)
         let s = 1.0 - t;
         let t2 = t * t;
         let t3 = t2 * t;
         const SIXTH: f64 = 1.0 / 6.0;
         (
-            f as isize - 1,
+            i - 1,
             [
                 s * s * s * SIXTH,
                 (3.0 * t3 - 6.0 * t2 + 4.0) * SIXTH,

@@ -140,6 +140,7 @@ impl MagneticStrategy for MovingGridPotential {
             steps_since_remap: 0,
             longest_walk: 0,
             abar: grid.field(Stagger::Node),
+            abar_next: Vec::new(),
             vel: (Vec::new(), Vec::new()),
             wrapped: (Vec::new(), Vec::new()),
         })))
@@ -179,10 +180,20 @@ impl MarkerAxis {
     fn resolve(&self, a: i64) -> (usize, f64) {
         let m = self.count as i64;
         if self.periodic {
-            (
-                a.rem_euclid(m) as usize,
-                a.div_euclid(m) as f64 * self.length,
-            )
+            // The indices met are within one period of the domain: no
+            // integer division for them (the same values as below).
+            if (0..m).contains(&a) {
+                (a as usize, 0.0)
+            } else if a == -1 {
+                ((m - 1) as usize, -self.length)
+            } else if a == m {
+                (0, self.length)
+            } else {
+                (
+                    a.rem_euclid(m) as usize,
+                    a.div_euclid(m) as f64 * self.length,
+                )
+            }
         } else {
             (a.clamp(0, m - 1) as usize, 0.0)
         }
@@ -211,7 +222,14 @@ impl MarkerAxis {
     #[inline]
     fn wrap(&self, x: f64) -> f64 {
         if self.periodic {
-            self.lo + (x - self.lo).rem_euclid(self.length)
+            let r = x - self.lo;
+            // Inside the period `rem_euclid` returns `r` itself.
+            let r = if (0.0..self.length).contains(&r) {
+                r
+            } else {
+                r.rem_euclid(self.length)
+            };
+            self.lo + r
         } else {
             x.clamp(self.lo, self.lo + self.length)
         }
@@ -391,12 +409,15 @@ const INSIDE: f64 = 1e-12;
 
 /// Interpolates the markers' `Ā` at every canonical fixed node into `abar`
 /// (ghosts filled), updating the walk caches. Returns the longest walk, or
-/// `Err(node)` for a node no quadrilateral could be inverted for.
+/// `Err(node)` for the first node (in row order) that no quadrilateral
+/// could be inverted for; `abar` is then left as it was. `next` is work
+/// space of `abar`'s size.
 fn interpolate(
     grid: &Grid,
     m: &mut Markers,
     mean: [f64; 2],
-    abar: &mut [f64],
+    abar: &mut Vec<f64>,
+    next: &mut Vec<f64>,
 ) -> Result<usize, usize> {
     let nxn = grid.x.len(Stagger::Node);
     let (ax, ay) = (m.ax, m.ay);
@@ -404,13 +425,17 @@ fn interpolate(
     let cy = grid.y.canonical(Stagger::Node).start;
     let mut cache = std::mem::take(&mut m.cache);
     let mk = &*m;
-    let result: Result<Vec<(usize, usize, f64)>, usize> = cache
+    next.clone_from(abar);
+    // Marker row j is fixed-node storage row cy + j, columns from cx.
+    let result = cache
         .par_chunks_mut(ax.count)
+        .zip(next.par_chunks_mut(nxn).skip(cy))
         .enumerate()
-        .map(|(j, row)| {
+        .map(|(j, (row, out))| -> Result<usize, usize> {
             let ty = ay.lo + j as f64 * ay.d;
-            let mut out = Vec::with_capacity(row.len());
-            for (i, c) in row.iter_mut().enumerate() {
+            let out = &mut out[cx..cx + row.len()];
+            let mut longest = 0;
+            for (i, (c, o)) in row.iter_mut().zip(out.iter_mut()).enumerate() {
                 let tx = ax.lo + i as f64 * ax.d;
                 let (mut a, mut b) = *c;
                 let mut walked = 0;
@@ -445,25 +470,23 @@ fn interpolate(
                     }
                 };
                 *c = (a, b);
-                out.push((walked, i, value));
+                *o = value;
+                longest = longest.max(walked);
             }
-            Ok(out
-                .into_iter()
-                .map(|(w, i, v)| (w, j * nxn + i, v))
-                .collect::<Vec<_>>())
+            Ok(longest)
         })
-        .collect::<Result<Vec<_>, usize>>()
-        .map(|rows| rows.into_iter().flatten().collect());
+        .reduce(
+            || Ok(0),
+            |a, b| match (a, b) {
+                (Ok(x), Ok(y)) => Ok(x.max(y)),
+                (Err(x), Err(y)) => Err(x.min(y)),
+                (Err(x), _) | (_, Err(x)) => Err(x),
+            },
+        );
     m.cache = cache;
-    let vals = result?;
-    let mut longest = 0;
-    for (w, k, v) in vals {
-        longest = longest.max(w);
-        // Marker-grid row/column (j, i) is fixed node (cx + i, cy + j).
-        let (i, j) = (k % nxn, k / nxn);
-        abar[(cy + j) * nxn + cx + i] = v;
-    }
-    grid.fill(Stagger::Node, abar, None);
+    let longest = result?;
+    grid.fill(Stagger::Node, next, None);
+    std::mem::swap(abar, next);
     Ok(longest)
 }
 
@@ -478,11 +501,17 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
             let (mut smin, mut lmax, mut amin) = (1.0f64, 0.0f64, f64::INFINITY);
             for a in 0..ax.quads() {
                 let q = m.quad(a as i64, b as i64, [0.0, 0.0]);
+                // Edge c runs from corner c to corner c + 1; corner c sits
+                // between edges c and c - 1 (`hypot` ignores the signs).
+                let len: [f64; 4] = std::array::from_fn(|c| {
+                    let (p, n) = (q[c], q[(c + 1) % 4]);
+                    (n.0 - p.0).hypot(n.1 - p.1)
+                });
                 for c in 0..4 {
                     let (p, n, o) = (q[c], q[(c + 1) % 4], q[(c + 3) % 4]);
                     let e1 = (n.0 - p.0, n.1 - p.1);
                     let e2 = (o.0 - p.0, o.1 - p.1);
-                    let (l1, l2) = (e1.0.hypot(e1.1), e2.0.hypot(e2.1));
+                    let (l1, l2) = (len[c], len[(c + 3) % 4]);
                     let cross = e1.0 * e2.1 - e1.1 * e2.0;
                     smin = smin.min(if l1 * l2 > 0.0 {
                         cross / (l1 * l2)
@@ -512,6 +541,8 @@ struct MovingRuntime {
     longest_walk: usize,
     /// `Ā` on the fixed nodes (the last interpolation).
     abar: Vec<f64>,
+    /// Work space of the next interpolation (kept when one fails).
+    abar_next: Vec<f64>,
     vel: (Vec<f64>, Vec<f64>),
     wrapped: (Vec<f64>, Vec<f64>),
 }
@@ -538,7 +569,13 @@ impl MagneticRuntime for MovingRuntime {
         state: &mut GridState,
     ) -> Result<(), SimulationError> {
         let grid = ctx.grid;
-        match interpolate(grid, &mut self.markers, self.mean, &mut self.abar) {
+        match interpolate(
+            grid,
+            &mut self.markers,
+            self.mean,
+            &mut self.abar,
+            &mut self.abar_next,
+        ) {
             Ok(w) => self.longest_walk = self.longest_walk.max(w),
             Err(k) => {
                 let (i, j) = (k % self.markers.ax.count, k / self.markers.ax.count);
@@ -595,7 +632,8 @@ impl MagneticRuntime for MovingRuntime {
         if sine <= 0.0 || sine < r.min_sine || stretch > r.max_stretch || area < r.min_area || due {
             // Interpolate A at the fixed nodes from the moved markers, then
             // restart the markers there.
-            if interpolate(grid, &mut self.markers, self.mean, &mut self.abar).is_err() {
+            let (m, abar, next) = (&mut self.markers, &mut self.abar, &mut self.abar_next);
+            if interpolate(grid, m, self.mean, abar, next).is_err() {
                 self.forced_remaps += 1;
                 // The moved grid cannot be inverted everywhere: keep the
                 // last interpolation (one step old) rather than fail.
@@ -701,7 +739,7 @@ mod tests {
             }
             let mut abar = grid.field(Stagger::Node);
             for _ in 0..2 {
-                interpolate(&grid, &mut m, mean, &mut abar).unwrap();
+                interpolate(&grid, &mut m, mean, &mut abar, &mut Vec::new()).unwrap();
             }
             let mut field = crate::state::CellVector {
                 x: grid.field(Stagger::Cell),

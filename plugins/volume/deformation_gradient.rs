@@ -32,16 +32,9 @@ pub struct DeformationGradient {
     pub velocity: GradientVelocity,
 }
 
-/// The grid velocity of the volume update's gradient.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum GradientVelocity {
-    /// `(uⁿ + u^{n+1})/2`, consistent with the grid solver's work (default).
-    #[default]
-    TimeCentred,
-    /// `u^{n+1}`, as written in the seed paper's equation 2.
-    EndOfStep,
-}
+/// The grid velocity of the volume update's gradient (defined with the
+/// plugin traits, since the cycle computes the gradient for the update).
+pub use crate::plugin::GradientVelocity;
 
 #[typetag::serde(name = "deformation_gradient")]
 impl VolumeUpdate for DeformationGradient {
@@ -95,7 +88,8 @@ struct DeformationRuntime {
 }
 
 impl DeformationRuntime {
-    /// Fills `grad` with the particle velocity gradient of the chosen grid velocity.
+    /// Fills `grad` with the particle velocity gradient of the chosen grid
+    /// velocity (the end-of-step one comes with the context instead).
     fn velocity_gradient(&mut self, ctx: &VolumeContext, p: &Particles) {
         let n = p.len();
         for g in self.grad.iter_mut() {
@@ -140,17 +134,32 @@ impl VolumeRuntime for DeformationRuntime {
         self.vol
     }
 
+    fn wants_velocity_gradient(&self) -> Option<GradientVelocity> {
+        Some(self.velocity)
+    }
+
     fn update(
         &mut self,
         ctx: &VolumeContext,
         particles: &mut Particles,
     ) -> Result<(), SimulationError> {
-        self.velocity_gradient(ctx, particles);
+        // The cycle computes the gradient asked for; without it (a cycle of
+        // a user's making, or a test) the update computes its own.
+        let given = ctx.velocity_gradient;
+        if given.is_none() {
+            self.velocity_gradient(ctx, particles);
+        }
         let dt = ctx.dt;
         let [a, b, c, d] = self.j;
         let (_, [jxx, jxy, jyx, jyy, jdet, vol, v0]) =
             particles.split_columns_mut([a, b, c, d, self.det, self.vol, self.v0]);
-        let [gxx, gxy, gyx, gyy] = &self.grad;
+        let [gxx, gxy, gyx, gyy] = match given {
+            Some(g) => g,
+            None => {
+                let [a, b, c, d] = &self.grad;
+                [a.as_slice(), b, c, d]
+            }
+        };
         // Fixed chunks zipped, a plain loop inside: a per-particle zip of
         // seven parallel iterators cost more than the update itself.
         const C: usize = 4096;
@@ -289,6 +298,7 @@ mod tests {
                     dt,
                     step,
                     time: 0.0,
+                    velocity_gradient: None,
                 };
                 rt.update(&ctx, &mut q).unwrap();
                 expect = (Matrix2::identity() + dt * lm) * expect;
