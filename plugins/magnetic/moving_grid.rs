@@ -303,9 +303,10 @@ fn bilinear(q: &Quad, xi: f64, eta: f64, f: impl Fn(&(f64, f64, f64)) -> f64) ->
         + (1.0 - xi) * eta * f(&q[3])
 }
 
-/// `(ξ, η)` with `x(ξ, η) = (tx, ty)` by Newton's method (`None`: singular or no convergence).
-fn inverse_bilinear(q: &Quad, tx: f64, ty: f64) -> Option<(f64, f64)> {
-    let (mut xi, mut eta) = (0.5, 0.5);
+/// `(ξ, η)` with `x(ξ, η) = (tx, ty)` by Newton's method from `start`
+/// (`None`: singular or no convergence).
+fn inverse_bilinear(q: &Quad, tx: f64, ty: f64, start: (f64, f64)) -> Option<(f64, f64)> {
+    let (mut xi, mut eta) = start;
     let scale = (q[2].0 - q[0].0).abs() + (q[2].1 - q[0].1).abs() + (q[1].0 - q[3].0).abs();
     for _ in 0..20 {
         let fx = bilinear(q, xi, eta, |c| c.0) - tx;
@@ -386,7 +387,10 @@ fn locate(q: &Quad, tx: f64, ty: f64) -> Option<Location> {
     if !((-0.5..=1.5).contains(&xi) && (-0.5..=1.5).contains(&eta)) {
         return Some((xi, eta, bilinear_weights(xi, eta)));
     }
-    if let Some((xi, eta)) = inverse_bilinear(q, tx, ty) {
+    // Newton from the parallelogram estimate: exact for a parallelogram,
+    // and a step or two from the answer for a mildly distorted quadrilateral
+    // (from the centre it took three to five).
+    if let Some((xi, eta)) = inverse_bilinear(q, tx, ty, (xi, eta)) {
         return Some((xi, eta, bilinear_weights(xi, eta)));
     }
     const EDGE: f64 = -1e-12;
@@ -494,7 +498,10 @@ fn interpolate(
 /// (in cells) over all quadrilaterals; a fold gives a sine ≤ 0.
 fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
     let (ax, ay) = (m.ax, m.ay);
-    let cell = ax.d * ay.d;
+    // Edges are measured in units of `d`: about one, so the plain square
+    // root below neither overflows nor underflows, whatever the units.
+    let s = 1.0 / d;
+    let cell = ax.d * s * (ay.d * s);
     (0..ay.quads())
         .into_par_iter()
         .map(|b| {
@@ -502,17 +509,18 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
             for a in 0..ax.quads() {
                 let q = m.quad(a as i64, b as i64, [0.0, 0.0]);
                 // Edge c runs from corner c to corner c + 1; corner c sits
-                // between edges c and c - 1 (`hypot` ignores the signs).
-                let len: [f64; 4] = std::array::from_fn(|c| {
+                // between edges c and c - 1 (the reverse of edge c - 1).
+                let e: [(f64, f64); 4] = std::array::from_fn(|c| {
                     let (p, n) = (q[c], q[(c + 1) % 4]);
-                    (n.0 - p.0).hypot(n.1 - p.1)
+                    ((n.0 - p.0) * s, (n.1 - p.1) * s)
                 });
+                let len = e.map(|(x, y)| (x * x + y * y).sqrt());
                 for c in 0..4 {
-                    let (p, n, o) = (q[c], q[(c + 1) % 4], q[(c + 3) % 4]);
-                    let e1 = (n.0 - p.0, n.1 - p.1);
-                    let e2 = (o.0 - p.0, o.1 - p.1);
+                    let e1 = e[c];
+                    let e2 = e[(c + 3) % 4];
                     let (l1, l2) = (len[c], len[(c + 3) % 4]);
-                    let cross = e1.0 * e2.1 - e1.1 * e2.0;
+                    // e1 × (−e2).
+                    let cross = e1.1 * e2.0 - e1.0 * e2.1;
                     smin = smin.min(if l1 * l2 > 0.0 {
                         cross / (l1 * l2)
                     } else {
@@ -522,7 +530,7 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
                     amin = amin.min(cross / cell);
                 }
             }
-            (smin, lmax / d, amin)
+            (smin, lmax, amin)
         })
         .reduce(
             || (1.0, 0.0, f64::INFINITY),
@@ -788,5 +796,16 @@ mod tests {
         assert!((s - 1.0 / 10f64.sqrt()).abs() < 1e-9, "{s}");
         m.x[9] += 2.0 * grid.x.d; // folds its quadrilaterals
         assert!(distortion(&m, grid.x.d).0 <= 0.0);
+        // The measures are in cells: the same in any units, even where the
+        // squared lengths would underflow or overflow.
+        for scale in [1e-200, 1e200] {
+            let grid = Grid::new(
+                Axis::new(8, 0.0, scale, Boundary::Wall, Boundary::Wall),
+                Axis::new(8, 0.0, scale, Boundary::Wall, Boundary::Wall),
+            );
+            let m = Markers::at_nodes(&grid, |_, _| 0.0);
+            let (s, l, a) = distortion(&m, grid.x.d);
+            assert!((s - 1.0).abs() < 1e-12 && (l - 1.0).abs() < 1e-12 && (a - 1.0).abs() < 1e-12);
+        }
     }
 }
