@@ -768,8 +768,9 @@ impl Simulation {
         let mut grad_x = [gux.as_mut_slice(), gvx.as_mut_slice()];
         let mut grad_y = [guy.as_mut_slice(), gvy.as_mut_slice()];
         let (grad_x, grad_y) = (&mut grad_x[..ng], &mut grad_y[..ng]);
-        // The node fields: velocity and increments, then the heat, then the
-        // time-centred velocity, as present.
+        // The node fields: velocity and increments, the time-centred
+        // velocity (a lane pair of its own, differentiated, no values) and
+        // the heat, as present.
         let mut fields: [&[f64]; 7] = [
             &s.node_ul,
             &s.node_vl,
@@ -798,8 +799,6 @@ impl Simulation {
                 kinetic + if limiter_heat { s.node_heat[k] } else { 0.0 }
             }));
             sc.heat.resize(n, 0.0);
-            fields[nf] = &sc.heat_nodes;
-            nf += 1;
         }
         let grad_from = match want {
             Some(GradientVelocity::TimeCentred) => {
@@ -810,10 +809,27 @@ impl Simulation {
             }
             _ => 0,
         };
+        let (mut no_cu, mut no_cv) = ([0.0; 0], [0.0; 0]);
+        let mut vals: [&mut [f64]; 7] = [
+            &mut sc.ul,
+            &mut sc.vl,
+            &mut sc.du,
+            &mut sc.dv,
+            &mut no_cu,
+            &mut no_cv,
+            &mut sc.heat,
+        ];
+        let mut nvals = 4;
+        if extra_heat {
+            if nf == 4 {
+                // No centred velocity: the heat takes its place.
+                vals.swap(4, 6);
+            }
+            fields[nf] = &sc.heat_nodes;
+            nf += 1;
+            nvals = nf;
+        }
         // One pass over the particles for every node field.
-        let mut vals: [&mut [f64]; 5] =
-            [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv, &mut sc.heat];
-        let nvals = if extra_heat { 5 } else { 4 };
         self.transfers.gather_with_gradient(
             &self.grid,
             Stagger::Node,

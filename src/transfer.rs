@@ -20,6 +20,10 @@ use std::marker::PhantomData;
 
 /// Particles per deposit chunk.
 pub const CHUNK: usize = 8192;
+/// Particles per piece of a gather: smaller than a deposit chunk, since a
+/// gather's result does not depend on it, so that two threads share a small
+/// problem evenly.
+const GATHER_CHUNK: usize = 2048;
 
 /// A tensor-product interpolation function in one dimension.
 pub trait Spline1D: Send + Sync + Debug + 'static {
@@ -107,11 +111,11 @@ pub trait Transfers: Send + Sync + Debug {
         fields: &[&[f64]],
         out: &mut [&mut [f64]],
     );
-    /// Values of the first `out.len()` fields and gradients of the
-    /// `out_x.len()` fields from `grad_from` on, in one pass over the
-    /// particles (the default calls [`Transfers::gather`] and
-    /// [`Transfers::gather_gradient`]). The values and gradients equal those
-    /// of the separate calls.
+    /// Values of the first `out.len()` fields (an empty output is a value
+    /// not asked for) and gradients of the `out_x.len()` fields from
+    /// `grad_from` on, in one pass over the particles (the default calls
+    /// [`Transfers::gather`] and [`Transfers::gather_gradient`]). The values
+    /// and gradients equal those of the separate calls.
     #[allow(clippy::too_many_arguments)]
     fn gather_with_gradient(
         &self,
@@ -124,7 +128,11 @@ pub trait Transfers: Send + Sync + Debug {
         out_x: &mut [&mut [f64]],
         out_y: &mut [&mut [f64]],
     ) {
-        self.gather(grid, stagger, pos, &fields[..out.len()], out);
+        for (f, o) in fields.iter().zip(out.iter_mut()) {
+            if !o.is_empty() {
+                self.gather(grid, stagger, pos, &[f], &mut [&mut **o]);
+            }
+        }
         let g = &fields[grad_from..grad_from + out_x.len()];
         self.gather_gradient(grid, stagger, pos, g, out_x, out_y);
     }
@@ -345,12 +353,17 @@ fn interleave(fields: &[&[f64]], l: usize, il: &mut Vec<f64>) {
         });
 }
 
-/// Splits every output slice into [`CHUNK`]-sized pieces, grouped per chunk.
+/// Splits every output slice into [`GATHER_CHUNK`]-sized pieces, grouped
+/// per piece; an empty output (a value not asked for) gives empty pieces.
 fn chunked<'a>(outs: &'a mut [&mut [f64]], n: usize) -> Vec<Vec<&'a mut [f64]>> {
-    let nchunks = n.div_ceil(CHUNK);
+    let nchunks = n.div_ceil(GATHER_CHUNK);
     let mut per_chunk: Vec<Vec<&mut [f64]>> = (0..nchunks).map(|_| Vec::new()).collect();
     for o in outs.iter_mut() {
-        for (c, piece) in o[..n].chunks_mut(CHUNK).enumerate() {
+        if o.is_empty() {
+            per_chunk.iter_mut().for_each(|c| c.push(&mut []));
+            continue;
+        }
+        for (c, piece) in o[..n].chunks_mut(GATHER_CHUNK).enumerate() {
             per_chunk[c].push(piece);
         }
     }
@@ -376,7 +389,7 @@ fn pieces<'a>(
     gx: &'a mut [&mut [f64]],
     gy: &'a mut [&mut [f64]],
 ) -> Vec<Pieces<'a>> {
-    let nchunks = n.div_ceil(CHUNK);
+    let nchunks = n.div_ceil(GATHER_CHUNK);
     let split = |outs: &'a mut [&mut [f64]]| {
         let mut per = chunked(outs, n);
         per.resize_with(nchunks, Vec::new);
@@ -388,7 +401,7 @@ fn pieces<'a>(
         .zip(y)
         .enumerate()
         .map(|(c, ((vals, gx), gy))| Pieces {
-            len: CHUNK.min(n - c * CHUNK),
+            len: GATHER_CHUNK.min(n - c * GATHER_CHUNK),
             vals,
             g0,
             gx,
@@ -492,33 +505,47 @@ impl<S: Spline1D> SplineTransfers<S> {
             .into_par_iter()
             .enumerate()
             .for_each(|(c, mut pieces)| {
-                if pieces.gx.is_empty() {
-                    Self::gather_chunk::<NP, false>(grid, stagger, pos, il, c, &mut pieces)
-                } else {
-                    Self::gather_chunk::<NP, true>(grid, stagger, pos, il, c, &mut pieces)
+                // Derivatives for the lane pairs that hold the gradient
+                // fields only: none, one pair (a velocity), or all.
+                let ng = pieces.gx.len();
+                let (first, last) = (pieces.g0 / 2, (pieces.g0 + ng.max(1) - 1) / 2);
+                let p = &mut pieces;
+                match (ng, last - first) {
+                    (0, _) => Self::gather_chunk::<NP, 0>(grid, stagger, pos, il, c, 0, p),
+                    (_, 0) => Self::gather_chunk::<NP, 1>(grid, stagger, pos, il, c, first, p),
+                    _ => Self::gather_chunk::<NP, NP>(grid, stagger, pos, il, c, 0, p),
                 }
             });
     }
 
-    /// One chunk of [`Self::gather_batch`]; derivatives only when `GRAD`.
+    /// One chunk of [`Self::gather_batch`]: values of every pair, and
+    /// derivatives of the `GP` lane pairs from pair `gq` on.
     #[inline(always)]
-    fn gather_chunk<const NP: usize, const GRAD: bool>(
+    #[allow(clippy::too_many_arguments)]
+    fn gather_chunk<const NP: usize, const GP: usize>(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
         il: &[f64],
         c: usize,
+        gq: usize,
         out: &mut Pieces,
     ) {
         let dims = grid.dims(stagger);
         let (nxs, nys) = dims;
         let (idx, idy) = (1.0 / grid.x.d, 1.0 / grid.y.d);
         let l = 2 * NP;
+        debug_assert!(gq + GP <= NP);
+        let gq = gq.min(NP - GP);
         let mut st = Stencils::new();
         for block in (0..out.len).step_by(BLOCK) {
             let bl = BLOCK.min(out.len - block);
-            let start = c * CHUNK + block;
-            st.fill::<S, GRAD>(grid, stagger, pos, start, bl, dims, (0, nys - S::SUPPORT));
+            let start = c * GATHER_CHUNK + block;
+            if GP > 0 {
+                st.fill::<S, true>(grid, stagger, pos, start, bl, dims, (0, nys - S::SUPPORT));
+            } else {
+                st.fill::<S, false>(grid, stagger, pos, start, bl, dims, (0, nys - S::SUPPORT));
+            }
             for k in 0..bl {
                 let (i0, j0) = (st.i0[k], st.j0[k]);
                 let (wx, wy) = (&st.wx[k], &st.wy[k]);
@@ -526,43 +553,48 @@ impl<S: Spline1D> SplineTransfers<S> {
                 // Values: Σ_b wy (Σ_a wx f); derivatives: Σ_b wy (Σ_a dwx f)
                 // and Σ_b dwy (Σ_a wx f).
                 let mut acc = [F2::zero(); NP];
-                let mut sx = [F2::zero(); NP];
-                let mut sy = [F2::zero(); NP];
+                let mut sx = [F2::zero(); GP];
+                let mut sy = [F2::zero(); GP];
                 for b in 0..S::SUPPORT {
                     let at = ((j0 + b) * nxs + i0) * l;
                     let mut r = [F2::zero(); NP];
-                    let mut rx = [F2::zero(); NP];
+                    let mut rx = [F2::zero(); GP];
                     for a in 0..S::SUPPORT {
                         let w = F2::splat(wx[a]);
-                        let dw = F2::splat(dwx[a]);
                         for q in 0..NP {
                             // SAFETY: in the grid (checked by the caller).
                             let f = unsafe { F2::load_unchecked(il, at + a * l + 2 * q) };
                             r[q] = r[q].add(w.mul(f));
-                            if GRAD {
-                                rx[q] = rx[q].add(dw.mul(f));
-                            }
+                        }
+                        let dw = F2::splat(dwx[a]);
+                        for t in 0..GP {
+                            // SAFETY: as above; gq + t < NP.
+                            let f = unsafe { F2::load_unchecked(il, at + a * l + 2 * (gq + t)) };
+                            rx[t] = rx[t].add(dw.mul(f));
                         }
                     }
                     let w = F2::splat(wy[b]);
-                    let dw = F2::splat(dwy[b]);
                     for q in 0..NP {
                         acc[q] = acc[q].add(w.mul(r[q]));
-                        if GRAD {
-                            sx[q] = sx[q].add(w.mul(rx[q]));
-                            sy[q] = sy[q].add(dw.mul(r[q]));
-                        }
+                    }
+                    let dw = F2::splat(dwy[b]);
+                    for t in 0..GP {
+                        sx[t] = sx[t].add(w.mul(rx[t]));
+                        sy[t] = sy[t].add(dw.mul(r[gq + t]));
                     }
                 }
                 for (q, o) in out.vals.iter_mut().enumerate() {
-                    o[block + k] = acc[q / 2].lanes()[q % 2];
+                    // An empty output is a value not asked for.
+                    if let Some(o) = o.get_mut(block + k) {
+                        *o = acc[q / 2].lanes()[q % 2];
+                    }
                 }
-                if GRAD {
+                if GP > 0 {
                     let g0 = out.g0;
                     for (q, (ox, oy)) in out.gx.iter_mut().zip(out.gy.iter_mut()).enumerate() {
-                        let q = g0 + q;
-                        ox[block + k] = sx[q / 2].lanes()[q % 2] * idx;
-                        oy[block + k] = sy[q / 2].lanes()[q % 2] * idy;
+                        let (t, lane) = ((g0 + q) / 2 - gq, (g0 + q) % 2);
+                        ox[block + k] = sx[t].lanes()[lane] * idx;
+                        oy[block + k] = sy[t].lanes()[lane] * idy;
                     }
                 }
             }
@@ -936,6 +968,10 @@ mod tests {
                     let nv = (nq - 1).max(1);
                     let mut v2: Vec<Vec<f64>> = (0..nv).map(|_| vec![0.0; n]).collect();
                     let (mut gx2, mut gy2) = (v2[..ng].to_vec(), v2[..ng].to_vec());
+                    // The second value is not asked for (an empty output).
+                    if nv > 2 {
+                        v2[1] = Vec::new();
+                    }
                     {
                         let mut vr: Vec<&mut [f64]> = v2.iter_mut().map(|o| &mut o[..]).collect();
                         let mut xr: Vec<&mut [f64]> = gx2.iter_mut().map(|o| &mut o[..]).collect();
@@ -954,11 +990,11 @@ mod tests {
                     let bits = |a: &[Vec<f64>]| -> Vec<u64> {
                         a.iter().flatten().map(|v| v.to_bits()).collect()
                     };
-                    assert_eq!(
-                        bits(&v2),
-                        bits(&v[..nv]),
-                        "fused values, {st:?}, {nq} fields"
-                    );
+                    let mut want: Vec<Vec<f64>> = v[..nv].to_vec();
+                    if nv > 2 {
+                        want[1] = Vec::new();
+                    }
+                    assert_eq!(bits(&v2), bits(&want), "fused values, {st:?}, {nq} fields");
                     assert_eq!(
                         bits(&gx2),
                         bits(&gx[g0..]),
