@@ -658,19 +658,28 @@ pub fn run(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunErr
     with_threads(opts.threads, || run_inner(loaded, opts))
 }
 
-/// Runs `f` on a pool of `threads` workers (`None`: rayon's global pool).
+/// Runs `f` on a pool of `threads` workers (`None`: rayon's default count,
+/// `RAYON_NUM_THREADS` or one per core).
+///
+/// The run always goes inside a pool of its own, also with the default
+/// thread count: the run loop then executes on a worker thread, so each
+/// parallel loop of the step starts without handing its work to another
+/// thread first. Outside a pool every loop of every step paid that hand-off;
+/// the field loop (128×64, 1296 steps) took 10.3–11.1 s that way against
+/// 8.6–8.8 s in a pool.
 fn with_threads(
     threads: Option<usize>,
     f: impl FnOnce() -> Result<Summary, RunError> + Send,
 ) -> Result<Summary, RunError> {
-    match threads {
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| RunError::Threads(n, e.to_string()))?
-            .install(f),
-        None => f(),
+    let mut builder = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        builder = builder.num_threads(n);
     }
+    let pool = builder.build().map_err(|e| {
+        let n = threads.unwrap_or_else(rayon::current_num_threads);
+        RunError::Threads(n, e.to_string())
+    })?;
+    pool.install(f)
 }
 
 /// [`run`], with a failed simulation returned as its summary (status
@@ -886,6 +895,10 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     // Refused before any work, and before anything is written.
     check_output_dir(&opts.out_dir, opts.overwrite)?;
     let mut sim = Simulation::new(scn)?;
+    // Caught before the first file is written: a signal from someone who
+    // saw the run start is never lost (nor does it kill the run half way
+    // through its first snapshot).
+    let signals = Signals::catch();
     prepare_output_dir(&opts.out_dir)?;
     mark_running(&opts.out_dir, &scn.name)?;
     if opts.overwrite {
@@ -897,7 +910,7 @@ fn run_inner(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunE
     if opts.snapshots {
         rec.snaps.write(&sim, scn)?;
     }
-    drive(loaded, opts, sim, rec, started)
+    drive(loaded, opts, sim, rec, started, signals)
 }
 
 /// Marks the directory as holding a run in progress, so that a crash or a
@@ -1027,6 +1040,7 @@ fn resume_inner(given: &Path, opts: &ResumeOptions) -> Result<Summary, RunError>
     };
     // Everything is checked: from here on the directory is written.
     let started = Instant::now();
+    let signals = Signals::catch();
     prepare_output_dir(&dir)?;
     mark_running(&dir, &loaded.scenario.name)?;
     remove_stale_temporaries(&dir)?;
@@ -1039,7 +1053,7 @@ fn resume_inner(given: &Path, opts: &ResumeOptions) -> Result<Summary, RunError>
         checkpoint_every: every,
         stop_after: opts.stop_after,
     };
-    drive(&loaded, &run_opts, sim, rec, started)
+    drive(&loaded, &run_opts, sim, rec, started, signals)
 }
 
 /// Removes the temporary files of atomic writes that a killed process left
@@ -1155,6 +1169,7 @@ fn drive(
     mut sim: Simulation,
     mut rec: Records,
     started: Instant,
+    signals: Signals,
 ) -> Result<Summary, RunError> {
     let scn = &loaded.scenario;
     let threads = rayon::current_num_threads();
@@ -1175,7 +1190,6 @@ fn drive(
     };
     let eps = 1e-12 * t_end;
     let mut failure: Option<SimulationError> = None;
-    let signals = Signals::catch();
     let mut halt: Option<Halt> = None;
     let (leg_start_step, mut last_checkpoint) = (sim.step, Instant::now());
     // The particles before the step under way (outside the step's timing).

@@ -596,7 +596,8 @@ fn a_signal_stops_a_run_with_its_outputs_written() {
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
-        // Wait for the first snapshot (t = 0): the time loop has started.
+        // Wait for the first snapshot (t = 0): the run has started, and its
+        // signal handlers are in place.
         let start = Instant::now();
         while !dir.join("fields_0000.vti").exists() {
             assert!(
@@ -623,8 +624,11 @@ fn a_signal_stops_a_run_with_its_outputs_written() {
         assert_eq!(summary["status"], "interrupted", "SIG{signal}");
         let steps = summary["steps"].as_u64().unwrap();
         let time = summary["time"].as_f64().unwrap();
+        // Usually some steps in; on a loaded machine the signal can come
+        // before the first (the handlers are in place before the first file
+        // is written, so it is never lost): either way a state before t_end.
         assert!(
-            steps > 0 && time > 0.0 && time < 0.5,
+            time < 0.5 && (steps == 0) == (time == 0.0),
             "{steps} steps, t = {time}"
         );
         let history = fs::read_to_string(dir.join("history.csv")).unwrap();
