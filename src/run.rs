@@ -658,19 +658,22 @@ pub fn run(loaded: &LoadedScenario, opts: &RunOptions) -> Result<Summary, RunErr
     with_threads(opts.threads, || run_inner(loaded, opts))
 }
 
-/// Runs `f` on a pool of `threads` workers (`None`: rayon's default count,
-/// `RAYON_NUM_THREADS` or one per core).
+/// Runs `f` on a pool of `threads` workers (`None`: the caller's pool when
+/// called from inside one, else rayon's default count, `RAYON_NUM_THREADS`
+/// or one per core).
 ///
-/// The run always goes inside a pool of its own, also with the default
-/// thread count: the run loop then executes on a worker thread, so each
-/// parallel loop of the step starts without handing its work to another
-/// thread first. Outside a pool every loop of every step paid that hand-off;
-/// the field loop (128×64, 1296 steps) took 10.3–11.1 s that way against
-/// 8.6–8.8 s in a pool.
+/// The run loop always executes on a worker thread, so each parallel loop
+/// of the step starts without handing its work to another thread first.
+/// From the main thread every loop of every step paid that hand-off: the
+/// field loop (128×64, 1296 steps, default threads) took 10.1–11.3 s that
+/// way against 8.8–9.3 s on a worker.
 fn with_threads(
     threads: Option<usize>,
     f: impl FnOnce() -> Result<Summary, RunError> + Send,
 ) -> Result<Summary, RunError> {
+    if threads.is_none() && rayon::current_thread_index().is_some() {
+        return f();
+    }
     let mut builder = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {
         builder = builder.num_threads(n);

@@ -30,19 +30,23 @@ pub trait Spline1D: Send + Sync + Debug + 'static {
     /// Number of grid points a particle touches per axis (at most 4).
     const SUPPORT: usize;
     /// Base index, weights `W(xi - i)` and derivatives `dW/dxi` for the `SUPPORT` points.
-    /// Entries past `SUPPORT` are zero.
+    /// Entries past `SUPPORT` are zero. The base index must never decrease
+    /// as `xi` grows (true of any kernel centred on `xi`): a deposit takes
+    /// its band of rows from the lowest and highest particle.
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]);
 }
 
-/// `(x.floor() as isize, x.floor())`, without the library call and the
-/// saturating conversion: equal values for every input (NaN, infinities and
-/// huge values go the slow way; -0 gives +0), for kernels' [`Spline1D::eval`].
+/// `x.floor()` and its integer, without the library call, for kernels'
+/// [`Spline1D::eval`]. The floor is exact for every input (-0 gives +0).
+/// The integer saturates at ±[`FLOOR_INDEX_LIMIT`] (NaN gives 0): far
+/// outside any grid, where bases are clamped anyway, and small enough that a
+/// kernel can subtract from it without overflow, on 32-bit targets too.
 #[inline(always)]
 pub fn floor_split(x: f64) -> (isize, f64) {
-    if x.abs() < 4.0e15 {
-        // SAFETY: |x| < 4e15 < 2^63: the truncation is representable.
+    if x.abs() < FLOOR_INDEX_LIMIT {
+        // SAFETY: |x| < 1e9 < 2^31: the truncation is representable.
         let t = unsafe { x.to_int_unchecked::<i64>() };
-        let tf = t as f64; // exact below 2^53
+        let tf = t as f64; // exact
         let below = tf > x; // truncation went up (negative non-integers)
         (
             (t - i64::from(below)) as isize,
@@ -50,9 +54,12 @@ pub fn floor_split(x: f64) -> (isize, f64) {
         )
     } else {
         let f = x.floor();
-        (f as isize, f)
+        (f.clamp(-FLOOR_INDEX_LIMIT, FLOOR_INDEX_LIMIT) as isize, f)
     }
 }
+
+/// The largest magnitude of [`floor_split`]'s integer.
+pub const FLOOR_INDEX_LIMIT: f64 = 1.0e9;
 
 /// A source term of a deposit: `values[p] * scale[p]` (scale optional).
 #[derive(Debug, Clone, Copy)]
@@ -500,7 +507,8 @@ impl<S: Spline1D> SplineTransfers<S> {
         let (nxs, nys) = grid.dims(stagger);
         // Every stencil point of a clamped base lies inside the grid, so the
         // unchecked loads of `gather_chunk` stay in `il`.
-        assert!(il.len() >= nxs * nys * 2 * NP && nxs >= S::SUPPORT && nys >= S::SUPPORT);
+        let points = nxs.checked_mul(nys).and_then(|p| p.checked_mul(2 * NP));
+        assert!(points.is_some_and(|p| il.len() >= p) && nxs >= S::SUPPORT && nys >= S::SUPPORT);
         chunks
             .into_par_iter()
             .enumerate()
@@ -638,7 +646,8 @@ impl<S: Spline1D> SplineTransfers<S> {
                 let jmax = base(yhi).max(jmin);
                 let rows = jmax + S::SUPPORT - jmin;
                 buf.clear();
-                buf.resize(rows * nxs * l, 0.0);
+                let len = rows.checked_mul(nxs).and_then(|r| r.checked_mul(l));
+                buf.resize(len.expect("a deposit band that fits in memory"), 0.0);
                 let mut st = Stencils::new();
                 for start in range.clone().step_by(BLOCK) {
                     let bl = BLOCK.min(range.end - start);
@@ -700,6 +709,7 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             ws.bufs.resize_with(nchunks, Vec::new);
             ws.bands.resize(nchunks, (0, 0));
         }
+        assert_eq!(sources.len(), out.len(), "one output per deposit source");
         for (sources, out) in sources.chunks(BATCH).zip(out.chunks_mut(BATCH)) {
             let l = with_pairs!(sources.len(), NP, {
                 Self::deposit_batch::<NP>(grid, stagger, pos, sources, ws);
@@ -869,6 +879,7 @@ mod tests {
         for e in [1e3, 1e9, 3.9e15, 4.1e15, 9.1e18, 9.3e18] {
             xs.extend([e, -e, e + 0.5, -e - 0.5]);
         }
+        xs.extend([1e9 - 0.5, -1e9 + 0.5, 1e9, -1e9, 1e9 + 0.5, -1e9 - 0.5]);
         for x in xs {
             let (i, f) = floor_split(x);
             let want = x.floor();
@@ -876,7 +887,10 @@ mod tests {
                 f == want || (f.is_nan() && want.is_nan()),
                 "{x}: {f} against {want}"
             );
-            assert_eq!(i, want as isize, "{x}");
+            let limit = FLOOR_INDEX_LIMIT;
+            assert_eq!(i, want.clamp(-limit, limit) as isize, "{x}");
+            // A kernel's `i - 1` cannot overflow.
+            assert!(i.checked_sub(2).is_some() && i.checked_add(2).is_some());
         }
     }
 

@@ -89,7 +89,8 @@ struct DeformationRuntime {
 
 impl DeformationRuntime {
     /// Fills `grad` with the particle velocity gradient of the chosen grid
-    /// velocity (the end-of-step one comes with the context instead).
+    /// velocity: only when the context does not bring it (a cycle of a
+    /// user's making, or a test).
     fn velocity_gradient(&mut self, ctx: &VolumeContext, p: &Particles) {
         let n = p.len();
         for g in self.grad.iter_mut() {
