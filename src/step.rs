@@ -1199,6 +1199,92 @@ mod tests {
         assert!(order.is_empty());
     }
 
+    /// The node gather gives the volume update the gradient of the velocity
+    /// it asked for, and the particles their node values, equal bit for bit
+    /// to separate plain gathers: both velocities, with and without the
+    /// heat field (the four field layouts of `interpolate_to_particles`).
+    #[test]
+    fn the_node_gather_gives_the_volume_update_its_velocity_gradient() {
+        use crate::scenario::Scenario;
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scenarios/kelvin_helmholtz.json"
+        );
+        let text = std::fs::read_to_string(path).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for velocity in ["time_centred", "end_of_step"] {
+            for heat in [true, false] {
+                let sets = [
+                    "grid.nx=16".to_string(),
+                    "grid.ny=16".to_string(),
+                    format!("volume.velocity=\"{velocity}\""),
+                    format!("particles.heat_kinetic_deficit={heat}"),
+                ];
+                let loaded = Scenario::from_text(&text, "kh", &sets).unwrap();
+                let mut sim = Simulation::new(&loaded.scenario).unwrap();
+                sim.step(1.0).unwrap(); // so that u^n and u^{n+1} differ
+                                        // The first half of the next step, by hand.
+                sim.refresh_grid().unwrap();
+                sim.grid_current = false;
+                let dt = sim.time_step(1.0).unwrap();
+                sim.solver.advance(&sim.grid, &mut sim.state, dt);
+                sim.interpolate_to_particles().unwrap();
+                let (s, p, t) = (&sim.state, &sim.particles, sim.transfers.as_ref());
+                let n = p.len();
+                let pos = (p.x.as_slice(), p.y.as_slice());
+                let (fu, fv): (Vec<f64>, Vec<f64>) = if velocity == "time_centred" {
+                    (
+                        s.node_u
+                            .iter()
+                            .zip(&s.node_ul)
+                            .map(|(a, b)| 0.5 * (a + b))
+                            .collect(),
+                        s.node_v
+                            .iter()
+                            .zip(&s.node_vl)
+                            .map(|(a, b)| 0.5 * (a + b))
+                            .collect(),
+                    )
+                } else {
+                    (s.node_ul.clone(), s.node_vl.clone())
+                };
+                let mut g: Vec<Vec<f64>> = vec![vec![0.0; n]; 4];
+                let [ux, uy, vx, vy] = &mut g[..] else {
+                    unreachable!()
+                };
+                t.gather_gradient(
+                    &sim.grid,
+                    Stagger::Node,
+                    pos,
+                    &[&fu, &fv],
+                    &mut [ux, vx],
+                    &mut [uy, vy],
+                );
+                for (k, name) in ["du/dx", "du/dy", "dv/dx", "dv/dy"].iter().enumerate() {
+                    assert_eq!(
+                        bits(&sim.scratch.grad[k]),
+                        bits(&g[k]),
+                        "{velocity}, heat {heat}: {name}"
+                    );
+                }
+                let mut v: Vec<Vec<f64>> = vec![vec![0.0; n]; 4];
+                let [a, b, c, d] = &mut v[..] else {
+                    unreachable!()
+                };
+                let fields: [&[f64]; 4] = [&s.node_ul, &s.node_vl, &s.node_du, &s.node_dv];
+                t.gather(&sim.grid, Stagger::Node, pos, &fields, &mut [a, b, c, d]);
+                let sc = &sim.scratch;
+                for (k, got) in [&sc.ul, &sc.vl, &sc.du, &sc.dv].iter().enumerate() {
+                    assert_eq!(
+                        bits(got),
+                        bits(&v[k]),
+                        "{velocity}, heat {heat}: node value {k}"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn boundaries_wrap_reflect_and_remove() {
         let mut v = 1.0;

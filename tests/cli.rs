@@ -610,7 +610,7 @@ fn a_signal_stops_a_run_with_its_outputs_written() {
             );
             std::thread::sleep(Duration::from_millis(5));
         }
-        std::thread::sleep(Duration::from_millis(300));
+        std::thread::sleep(Duration::from_millis(500));
         common::send_signal(&child, signal);
         let out = child.wait_with_output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
@@ -633,11 +633,21 @@ fn a_signal_stops_a_run_with_its_outputs_written() {
         );
         let history = fs::read_to_string(dir.join("history.csv")).unwrap();
         assert_eq!(history.lines().count() as u64, steps + 1, "a row per step");
+        // The state reached is written: a snapshot of its own after some
+        // steps; before the first step it is the initial snapshot, and no
+        // second copy is made.
+        let last = if steps == 0 { "0000" } else { "0001" };
         assert!(
-            dir.join("fields_0001.vti").is_file(),
-            "the state reached is written"
+            dir.join(format!("fields_{last}.vti")).is_file(),
+            "the state reached is written ({steps} steps)"
         );
-        assert!(dir.join("density_0001.png").is_file());
+        assert!(dir.join(format!("density_{last}.png")).is_file());
+        if steps == 0 {
+            assert!(
+                !dir.join("fields_0001.vti").exists(),
+                "no copy of the initial state"
+            );
+        }
         let names = names_in(&dir);
         assert!(!names.iter().any(|n| n.ends_with(".tmp")), "{names:?}");
     }
