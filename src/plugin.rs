@@ -136,6 +136,31 @@ pub enum GradientVelocity {
     EndOfStep,
 }
 
+impl GradientVelocity {
+    /// The node velocity `(u, v)` this names, from the grid state after the
+    /// Lagrangian phase; the time-centred one is formed in `centred`.
+    pub fn node_velocity<'a>(
+        self,
+        state: &'a GridState,
+        centred: &'a mut [Vec<f64>; 2],
+    ) -> [&'a [f64]; 2] {
+        match self {
+            GradientVelocity::EndOfStep => [&state.node_ul, &state.node_vl],
+            GradientVelocity::TimeCentred => {
+                let [cu, cv] = centred;
+                for (c, (n, l)) in [
+                    (&mut *cu, (&state.node_u, &state.node_ul)),
+                    (&mut *cv, (&state.node_v, &state.node_vl)),
+                ] {
+                    c.clear();
+                    c.extend(n.iter().zip(l).map(|(a, b)| 0.5 * (a + b)));
+                }
+                [cu, cv]
+            }
+        }
+    }
+}
+
 /// A built volume update.
 pub trait VolumeRuntime: Send + Sync + Debug {
     /// The particle column holding the current volume `V_p`, projected to the

@@ -757,30 +757,10 @@ impl Simulation {
         for g in [&mut *gux, &mut *guy, &mut *gvx, &mut *gvy] {
             g.resize(if want.is_some() { n } else { 0 }, 0.0);
         }
-        let [cu, cv] = &mut sc.centred;
-        if want == Some(GradientVelocity::TimeCentred) {
-            cu.clear();
-            cu.extend(s.node_u.iter().zip(&s.node_ul).map(|(a, b)| 0.5 * (a + b)));
-            cv.clear();
-            cv.extend(s.node_v.iter().zip(&s.node_vl).map(|(a, b)| 0.5 * (a + b)));
-        }
         let ng = if want.is_some() { 2 } else { 0 };
         let mut grad_x = [gux.as_mut_slice(), gvx.as_mut_slice()];
         let mut grad_y = [guy.as_mut_slice(), gvy.as_mut_slice()];
         let (grad_x, grad_y) = (&mut grad_x[..ng], &mut grad_y[..ng]);
-        // The node fields: velocity and increments, the time-centred
-        // velocity (a lane pair of its own, differentiated, no values) and
-        // the heat, as present.
-        let mut fields: [&[f64]; 7] = [
-            &s.node_ul,
-            &s.node_vl,
-            &s.node_du,
-            &s.node_dv,
-            &[],
-            &[],
-            &[],
-        ];
-        let mut nf = 4;
         // Heat per unit mass owed to the particles, as one node field:
         // ½|Δu_n|² for the kinetic deficit (the particle's own part is added
         // below) plus the grid solver's limiter heat h_n. Interpolated with
@@ -800,34 +780,40 @@ impl Simulation {
             }));
             sc.heat.resize(n, 0.0);
         }
-        let grad_from = match want {
-            Some(GradientVelocity::TimeCentred) => {
-                fields[nf] = cu;
-                fields[nf + 1] = cv;
-                nf += 2;
-                nf - 2
-            }
-            _ => 0,
-        };
-        let (mut no_cu, mut no_cv) = ([0.0; 0], [0.0; 0]);
+        // The node fields and their outputs: velocity and increments, the
+        // time-centred velocity (a lane pair of its own, differentiated; no
+        // values, so empty outputs) and the heat, as present.
+        let mut fields: [&[f64]; 7] = [
+            &s.node_ul,
+            &s.node_vl,
+            &s.node_du,
+            &s.node_dv,
+            &[],
+            &[],
+            &[],
+        ];
         let mut vals: [&mut [f64]; 7] = [
             &mut sc.ul,
             &mut sc.vl,
             &mut sc.du,
             &mut sc.dv,
-            &mut no_cu,
-            &mut no_cv,
-            &mut sc.heat,
+            &mut [],
+            &mut [],
+            &mut [],
         ];
-        let mut nvals = 4;
-        if extra_heat {
-            if nf == 4 {
-                // No centred velocity: the heat takes its place.
-                vals.swap(4, 6);
+        let mut nf = 4;
+        let grad_from = match want {
+            Some(v @ GradientVelocity::TimeCentred) => {
+                [fields[4], fields[5]] = v.node_velocity(s, &mut sc.centred);
+                nf = 6;
+                4
             }
+            _ => 0,
+        };
+        if extra_heat {
             fields[nf] = &sc.heat_nodes;
+            vals[nf] = &mut sc.heat;
             nf += 1;
-            nvals = nf;
         }
         // One pass over the particles for every node field.
         self.transfers.gather_with_gradient(
@@ -835,7 +821,7 @@ impl Simulation {
             Stagger::Node,
             pos,
             &fields[..nf],
-            &mut vals[..nvals],
+            &mut vals[..nf],
             grad_from,
             grad_x,
             grad_y,

@@ -339,7 +339,7 @@ fn with_scratch<R>(f: impl FnOnce(&mut Vec<f64>) -> R) -> R {
     })
 }
 
-/// Grid points per block of the interleaving and de-interleaving loops.
+/// Grid points per block of the interleaving loop.
 const POINTS: usize = 4096;
 
 /// Copies `fields` (at most [`BATCH`], all of one length) into `il`, `l`
@@ -396,13 +396,7 @@ fn pieces<'a>(
     gx: &'a mut [&mut [f64]],
     gy: &'a mut [&mut [f64]],
 ) -> Vec<Pieces<'a>> {
-    let nchunks = n.div_ceil(GATHER_CHUNK);
-    let split = |outs: &'a mut [&mut [f64]]| {
-        let mut per = chunked(outs, n);
-        per.resize_with(nchunks, Vec::new);
-        per
-    };
-    let (v, x, y) = (split(vals), split(gx), split(gy));
+    let (v, x, y) = (chunked(vals, n), chunked(gx, n), chunked(gy, n));
     v.into_iter()
         .zip(x)
         .zip(y)

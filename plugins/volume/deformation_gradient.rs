@@ -96,28 +96,7 @@ impl DeformationRuntime {
         for g in self.grad.iter_mut() {
             g.resize(n, 0.0);
         }
-        let st = ctx.state;
-        let (fu, fv): (&[f64], &[f64]) = match self.velocity {
-            GradientVelocity::EndOfStep => (&st.node_ul, &st.node_vl),
-            GradientVelocity::TimeCentred => {
-                let [cu, cv] = &mut self.centred;
-                cu.clear();
-                cu.extend(
-                    st.node_u
-                        .iter()
-                        .zip(&st.node_ul)
-                        .map(|(a, b)| 0.5 * (a + b)),
-                );
-                cv.clear();
-                cv.extend(
-                    st.node_v
-                        .iter()
-                        .zip(&st.node_vl)
-                        .map(|(a, b)| 0.5 * (a + b)),
-                );
-                (cu, cv)
-            }
-        };
+        let [fu, fv] = self.velocity.node_velocity(ctx.state, &mut self.centred);
         let [uxx, uxy, vxx, vxy] = &mut self.grad;
         ctx.transfers.gather_gradient(
             ctx.grid,
