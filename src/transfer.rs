@@ -177,16 +177,32 @@ fn clamp_base(b: isize, len: usize, support: usize) -> usize {
     (b.max(0) as usize).min(len - support)
 }
 
-/// Lane pairs of one pass; more fields than `2 · MAX_PAIRS` are done in
-/// several passes.
-const MAX_PAIRS: usize = 4;
-/// Fields of one pass.
-const BATCH: usize = 2 * MAX_PAIRS;
+/// Fields of one pass; more are done in several passes.
+const BATCH: usize = 8;
 
-/// Runs `$body` with the constant `$np`, the number of lane pairs that holds
-/// `$nq` fields (1 to [`BATCH`]).
-macro_rules! with_pairs {
-    ($nq:expr, $np:ident, $body:expr) => {
+/// The loops over one chunk of a gather: grid, lattice, positions,
+/// interleaved fields, chunk index, first differentiated lane group, outputs.
+///
+/// Unsafe to call: a four-lane loop needs AVX2 (see [`wide_lanes`]).
+type GatherChunk = unsafe fn(&Grid, Stagger, (&[f64], &[f64]), &[f64], usize, usize, &mut Pieces);
+/// The loops over one chunk of a deposit: grid, lattice, positions,
+/// sources, chunk index, the chunk's buffer and band of rows. Unsafe to
+/// call, as [`GatherChunk`].
+type DepositChunk = unsafe fn(
+    &Grid,
+    Stagger,
+    (&[f64], &[f64]),
+    &[Source],
+    usize,
+    &mut Vec<f64>,
+    &mut (usize, usize),
+);
+
+/// Runs `$body` with the constant `$np`, the number of lane groups of
+/// width `$w` that hold `$nq` fields (1 to [`BATCH`]). `$w` is 2 (up to four
+/// groups) or 4 (up to two).
+macro_rules! with_groups {
+    (2, $nq:expr, $np:ident, $body:expr) => {
         match $nq.div_ceil(2) {
             1 => {
                 const $np: usize = 1;
@@ -201,90 +217,132 @@ macro_rules! with_pairs {
                 $body
             }
             _ => {
-                const $np: usize = MAX_PAIRS;
+                const $np: usize = 4;
+                $body
+            }
+        }
+    };
+    (4, $nq:expr, $np:ident, $body:expr) => {
+        match $nq.div_ceil(4) {
+            1 => {
+                const $np: usize = 1;
+                $body
+            }
+            _ => {
+                const $np: usize = 2;
                 $body
             }
         }
     };
 }
 
-/// Two `f64` lanes. Each operation rounds each lane exactly as the scalar
-/// operation does (no fused multiply-add), so results equal scalar code bit
-/// for bit.
-#[derive(Clone, Copy)]
-struct F2(Lanes);
-
-#[cfg(target_arch = "x86_64")]
-type Lanes = std::arch::x86_64::__m128d;
-#[cfg(not(target_arch = "x86_64"))]
-type Lanes = [f64; 2];
-
-#[cfg(target_arch = "x86_64")]
-impl F2 {
-    #[inline(always)]
-    fn splat(v: f64) -> F2 {
-        // SAFETY: SSE2 is part of every x86_64 target.
-        F2(unsafe { std::arch::x86_64::_mm_set1_pd(v) })
-    }
-    #[inline(always)]
-    fn zero() -> F2 {
-        // SAFETY: SSE2 is part of every x86_64 target.
-        F2(unsafe { std::arch::x86_64::_mm_setzero_pd() })
-    }
-    /// Lanes `s[i]`, `s[i + 1]`, unchecked.
+/// A group of `f64` lanes. Each operation rounds each lane exactly as the
+/// scalar operation does (no fused multiply-add), so results equal scalar
+/// code bit for bit whatever the width.
+trait Lane: Copy {
+    /// Lanes per group.
+    const W: usize;
+    fn splat(v: f64) -> Self;
+    fn zero() -> Self;
+    /// Lanes `s[i..i + W]`, unchecked.
     ///
     /// # Safety
-    /// `i + 1 < s.len()`.
-    #[inline(always)]
-    unsafe fn load_unchecked(s: &[f64], i: usize) -> F2 {
-        debug_assert!(i + 1 < s.len());
-        // SAFETY: the caller keeps `i + 1` inside `s`.
-        F2(unsafe { std::arch::x86_64::_mm_loadu_pd(s.as_ptr().add(i)) })
-    }
-    /// Writes the lanes to `s[i]`, `s[i + 1]`, unchecked.
+    /// `i + W <= s.len()`.
+    unsafe fn load_unchecked(s: &[f64], i: usize) -> Self;
+    /// Writes the lanes to `s[i..i + W]`, unchecked.
     ///
     /// # Safety
-    /// `i + 1 < s.len()`.
+    /// `i + W <= s.len()`.
+    unsafe fn store_unchecked(self, s: &mut [f64], i: usize);
+    /// Lanes `s[i..i + W]`.
     #[inline(always)]
-    unsafe fn store_unchecked(self, s: &mut [f64], i: usize) {
-        debug_assert!(i + 1 < s.len());
-        // SAFETY: the caller keeps `i + 1` inside `s`.
-        unsafe { std::arch::x86_64::_mm_storeu_pd(s.as_mut_ptr().add(i), self.0) }
+    fn load(s: &[f64], i: usize) -> Self {
+        assert!(i + Self::W <= s.len());
+        // SAFETY: checked above.
+        unsafe { Self::load_unchecked(s, i) }
     }
-    /// Lanes `s[i]`, `s[i + 1]`.
-    #[inline(always)]
-    fn load(s: &[f64], i: usize) -> F2 {
-        let pair = &s[i..i + 2];
-        // SAFETY: `pair` holds two f64; an unaligned load reads exactly them.
-        F2(unsafe { std::arch::x86_64::_mm_loadu_pd(pair.as_ptr()) })
-    }
-    /// Writes the lanes to `s[i]`, `s[i + 1]`.
+    /// Writes the lanes to `s[i..i + W]`.
     #[inline(always)]
     fn store(self, s: &mut [f64], i: usize) {
-        let pair = &mut s[i..i + 2];
-        // SAFETY: `pair` holds two f64; an unaligned store writes exactly them.
-        unsafe { std::arch::x86_64::_mm_storeu_pd(pair.as_mut_ptr(), self.0) }
+        assert!(i + Self::W <= s.len());
+        // SAFETY: checked above.
+        unsafe { self.store_unchecked(s, i) }
     }
-    #[inline(always)]
-    fn add(self, o: F2) -> F2 {
-        // SAFETY: SSE2 is part of every x86_64 target.
-        F2(unsafe { std::arch::x86_64::_mm_add_pd(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn mul(self, o: F2) -> F2 {
-        // SAFETY: SSE2 is part of every x86_64 target.
-        F2(unsafe { std::arch::x86_64::_mm_mul_pd(self.0, o.0) })
-    }
-    #[inline(always)]
-    fn lanes(self) -> [f64; 2] {
-        let mut out = [0.0; 2];
-        self.store(&mut out, 0);
-        out
-    }
+    fn add(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
 }
 
+/// Two lanes: SSE2 on x86_64 (part of every x86_64 processor), a plain
+/// pair elsewhere.
+#[derive(Clone, Copy)]
+struct F2(Pair);
+
+#[cfg(target_arch = "x86_64")]
+type Pair = std::arch::x86_64::__m128d;
 #[cfg(not(target_arch = "x86_64"))]
-impl F2 {
+type Pair = [f64; 2];
+
+/// `Lane` for an x86_64 vector type from its intrinsics; `$why` says why
+/// its instruction set is there wherever a value of the type exists.
+#[cfg(target_arch = "x86_64")]
+macro_rules! x86_lane {
+    ($t:ident, $w:expr, $why:literal, $set1:ident, $zero:ident, $load:ident, $store:ident, $add:ident, $mul:ident) => {
+        impl Lane for $t {
+            const W: usize = $w;
+            #[inline(always)]
+            fn splat(v: f64) -> $t {
+                // SAFETY: the instruction set is there (`$why`).
+                $t(unsafe { std::arch::x86_64::$set1(v) })
+            }
+            #[inline(always)]
+            fn zero() -> $t {
+                // SAFETY: the instruction set is there (`$why`).
+                $t(unsafe { std::arch::x86_64::$zero() })
+            }
+            #[inline(always)]
+            unsafe fn load_unchecked(s: &[f64], i: usize) -> $t {
+                debug_assert!(i + $w <= s.len());
+                // SAFETY: the caller keeps `i..i + W` inside `s`; the
+                // instruction set is there (`$why`).
+                $t(unsafe { std::arch::x86_64::$load(s.as_ptr().add(i)) })
+            }
+            #[inline(always)]
+            unsafe fn store_unchecked(self, s: &mut [f64], i: usize) {
+                debug_assert!(i + $w <= s.len());
+                // SAFETY: the caller keeps `i..i + W` inside `s`; the
+                // instruction set is there (`$why`).
+                unsafe { std::arch::x86_64::$store(s.as_mut_ptr().add(i), self.0) }
+            }
+            #[inline(always)]
+            fn add(self, o: $t) -> $t {
+                // SAFETY: the instruction set is there (`$why`).
+                $t(unsafe { std::arch::x86_64::$add(self.0, o.0) })
+            }
+            #[inline(always)]
+            fn mul(self, o: $t) -> $t {
+                // SAFETY: the instruction set is there (`$why`).
+                $t(unsafe { std::arch::x86_64::$mul(self.0, o.0) })
+            }
+        }
+    };
+}
+
+#[cfg(target_arch = "x86_64")]
+x86_lane!(
+    F2,
+    2,
+    "SSE2 is part of every x86_64 processor",
+    _mm_set1_pd,
+    _mm_setzero_pd,
+    _mm_loadu_pd,
+    _mm_storeu_pd,
+    _mm_add_pd,
+    _mm_mul_pd
+);
+
+#[cfg(not(target_arch = "x86_64"))]
+impl Lane for F2 {
+    const W: usize = 2;
     #[inline(always)]
     fn splat(v: f64) -> F2 {
         F2([v, v])
@@ -294,19 +352,11 @@ impl F2 {
         F2([0.0, 0.0])
     }
     #[inline(always)]
-    fn load(s: &[f64], i: usize) -> F2 {
+    unsafe fn load_unchecked(s: &[f64], i: usize) -> F2 {
         F2([s[i], s[i + 1]])
     }
     #[inline(always)]
-    unsafe fn load_unchecked(s: &[f64], i: usize) -> F2 {
-        F2::load(s, i)
-    }
-    #[inline(always)]
     unsafe fn store_unchecked(self, s: &mut [f64], i: usize) {
-        self.store(s, i)
-    }
-    #[inline(always)]
-    fn store(self, s: &mut [f64], i: usize) {
         s[i] = self.0[0];
         s[i + 1] = self.0[1];
     }
@@ -318,9 +368,50 @@ impl F2 {
     fn mul(self, o: F2) -> F2 {
         F2([self.0[0] * o.0[0], self.0[1] * o.0[1]])
     }
-    #[inline(always)]
-    fn lanes(self) -> [f64; 2] {
-        self.0
+}
+
+/// Four lanes (AVX). Values of this type exist only inside the
+/// `#[target_feature(enable = "avx2")]` functions of this module, which run
+/// only after [`wide_lanes`] found AVX2 on the processor: that is what makes
+/// the intrinsic calls below sound.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct F4(std::arch::x86_64::__m256d);
+
+#[cfg(target_arch = "x86_64")]
+x86_lane!(
+    F4,
+    4,
+    "F4 exists only where AVX2 was found",
+    _mm256_set1_pd,
+    _mm256_setzero_pd,
+    _mm256_loadu_pd,
+    _mm256_storeu_pd,
+    _mm256_add_pd,
+    _mm256_mul_pd
+);
+
+/// Set by the unit tests to run the two-lane loops on a processor with AVX.
+#[cfg(test)]
+static NARROW_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether a pass of `nq` fields runs four lanes at a time: more than two
+/// fields, and a processor with AVX2 (asked once; the answer is cached).
+/// The results are the same bits either way.
+#[inline]
+fn wide_lanes(nq: usize) -> bool {
+    #[cfg(test)]
+    if NARROW_ONLY.load(std::sync::atomic::Ordering::Relaxed) {
+        return false;
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        nq > 2 && std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = nq;
+        false
     }
 }
 
@@ -344,10 +435,10 @@ const POINTS: usize = 4096;
 
 /// Copies `fields` (at most [`BATCH`], all of one length) into `il`, `l`
 /// values per grid point; lanes past the fields are zero.
-fn interleave(fields: &[&[f64]], l: usize, il: &mut Vec<f64>) {
+/// Returns the copy, which starts on a cache line.
+fn interleave<'a>(fields: &[&[f64]], l: usize, il: &'a mut Vec<f64>) -> &'a [f64] {
     let len = fields[0].len();
-    il.clear();
-    il.resize(len * l, 0.0);
+    let il = cache_aligned(il, len * l);
     il.par_chunks_mut(l * POINTS)
         .enumerate()
         .for_each(|(c, block)| {
@@ -358,6 +449,36 @@ fn interleave(fields: &[&[f64]], l: usize, il: &mut Vec<f64>) {
                 }
             }
         });
+    il
+}
+
+/// Values per cache line (64 bytes, the line of current x86_64 and
+/// aarch64 processors): a lane group of two or four values then never
+/// straddles two lines when the points hold a multiple of it.
+const LINE: usize = 8;
+
+/// `buf` grown to hold `len` zeros from a cache-line boundary; returns
+/// those. [`cache_aligned_part`] finds them again.
+fn cache_aligned(buf: &mut Vec<f64>, len: usize) -> &mut [f64] {
+    buf.clear();
+    buf.resize(
+        len.checked_add(LINE - 1)
+            .expect("a buffer that fits in memory"),
+        0.0,
+    );
+    let at = line_offset(buf);
+    &mut buf[at..at + len]
+}
+
+/// The `len` values of a buffer filled by [`cache_aligned`].
+fn cache_aligned_part(buf: &[f64], len: usize) -> &[f64] {
+    let at = line_offset(buf);
+    &buf[at..at + len]
+}
+
+/// Values from the start of `buf` to its first cache-line boundary.
+fn line_offset(buf: &[f64]) -> usize {
+    buf.as_ptr().align_offset(8 * LINE).min(LINE - 1)
 }
 
 /// Splits every output slice into [`GATHER_CHUNK`]-sized pieces, grouped
@@ -490,41 +611,89 @@ impl Stencils {
 #[allow(clippy::needless_range_loop)]
 impl<S: Spline1D> SplineTransfers<S> {
     /// Interpolates and differentiates at most [`BATCH`] interleaved
-    /// fields, `2·NP` values per grid point.
-    fn gather_batch<const NP: usize>(
+    /// fields, `w · np` values per grid point, with `run[0]` for a chunk
+    /// without derivatives, `run[1]` for derivatives of one lane group and
+    /// `run[2]` for all.
+    #[allow(clippy::too_many_arguments)]
+    fn gather_batch(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
         il: &[f64],
+        (w, np): (usize, usize),
         chunks: Vec<Pieces>,
+        run: [GatherChunk; 3],
     ) {
         let (nxs, nys) = grid.dims(stagger);
         // Every stencil point of a clamped base lies inside the grid, so the
         // unchecked loads of `gather_chunk` stay in `il`.
-        let points = nxs.checked_mul(nys).and_then(|p| p.checked_mul(2 * NP));
+        let points = nxs.checked_mul(nys).and_then(|p| p.checked_mul(w * np));
         assert!(points.is_some_and(|p| il.len() >= p) && nxs >= S::SUPPORT && nys >= S::SUPPORT);
         chunks
             .into_par_iter()
             .enumerate()
             .for_each(|(c, mut pieces)| {
-                // Derivatives for the lane pairs that hold the gradient
-                // fields only: none, one pair (a velocity), or all.
+                // Derivatives for the lane groups that hold the gradient
+                // fields only: none, one group (a velocity), or all.
                 let ng = pieces.gx.len();
-                let (first, last) = (pieces.g0 / 2, (pieces.g0 + ng.max(1) - 1) / 2);
+                let (first, last) = (pieces.g0 / w, (pieces.g0 + ng.max(1) - 1) / w);
                 let p = &mut pieces;
-                match (ng, last - first) {
-                    (0, _) => Self::gather_chunk::<NP, 0>(grid, stagger, pos, il, c, 0, p),
-                    (_, 0) => Self::gather_chunk::<NP, 1>(grid, stagger, pos, il, c, first, p),
-                    _ => Self::gather_chunk::<NP, NP>(grid, stagger, pos, il, c, 0, p),
+                // SAFETY: the caller hands four-lane loops only where
+                // `wide_lanes` found AVX2.
+                unsafe {
+                    match (ng, last - first) {
+                        (0, _) => run[0](grid, stagger, pos, il, c, 0, p),
+                        (_, 0) => run[1](grid, stagger, pos, il, c, first, p),
+                        _ => run[2](grid, stagger, pos, il, c, 0, p),
+                    }
                 }
             });
     }
 
-    /// One chunk of [`Self::gather_batch`]: values of every pair, and
-    /// derivatives of the `GP` lane pairs from pair `gq` on.
+    /// [`Self::gather_chunk`] with four lanes, compiled for AVX.
+    ///
+    /// # Safety
+    /// The processor has AVX2 ([`wide_lanes`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn gather_chunk_avx<const NP: usize, const GP: usize>(
+        grid: &Grid,
+        stagger: Stagger,
+        pos: (&[f64], &[f64]),
+        il: &[f64],
+        c: usize,
+        gq: usize,
+        out: &mut Pieces,
+    ) {
+        Self::gather_chunk::<F4, NP, GP>(grid, stagger, pos, il, c, gq, out)
+    }
+
+    /// The chunk loops of a four-lane gather (to be called only after
+    /// [`wide_lanes`]).
+    #[cfg(target_arch = "x86_64")]
+    fn wide_gather_chunks<const NP: usize>() -> [GatherChunk; 3] {
+        [
+            Self::gather_chunk_avx::<NP, 0>,
+            Self::gather_chunk_avx::<NP, 1>,
+            Self::gather_chunk_avx::<NP, NP>,
+        ]
+    }
+
+    /// The chunk loops of a two-lane gather.
+    fn narrow_gather_chunks<const NP: usize>() -> [GatherChunk; 3] {
+        [
+            Self::gather_chunk::<F2, NP, 0>,
+            Self::gather_chunk::<F2, NP, 1>,
+            Self::gather_chunk::<F2, NP, NP>,
+        ]
+    }
+
+    /// One chunk of [`Self::gather_batch`]: values of every lane group,
+    /// and derivatives of the `GP` groups from group `gq` on.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn gather_chunk<const NP: usize, const GP: usize>(
+    fn gather_chunk<L: Lane, const NP: usize, const GP: usize>(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
@@ -536,10 +705,16 @@ impl<S: Spline1D> SplineTransfers<S> {
         let dims = grid.dims(stagger);
         let (nxs, nys) = dims;
         let (idx, idy) = (1.0 / grid.x.d, 1.0 / grid.y.d);
-        let l = 2 * NP;
+        let (w, l) = (L::W, L::W * NP);
         debug_assert!(gq + GP <= NP);
         let gq = gq.min(NP - GP);
         let mut st = Stencils::new();
+        // A block's results, interleaved as the fields are, written out
+        // field by field after the block (one plain copy loop per output
+        // instead of a walk over every output per particle).
+        let mut vb = [0.0; BLOCK * BATCH];
+        let mut xb = [0.0; BLOCK * BATCH];
+        let mut yb = [0.0; BLOCK * BATCH];
         for block in (0..out.len).step_by(BLOCK) {
             let bl = BLOCK.min(out.len - block);
             let start = c * GATHER_CHUNK + block;
@@ -554,49 +729,62 @@ impl<S: Spline1D> SplineTransfers<S> {
                 let (dwx, dwy) = (&st.dwx[k], &st.dwy[k]);
                 // Values: Σ_b wy (Σ_a wx f); derivatives: Σ_b wy (Σ_a dwx f)
                 // and Σ_b dwy (Σ_a wx f).
-                let mut acc = [F2::zero(); NP];
-                let mut sx = [F2::zero(); GP];
-                let mut sy = [F2::zero(); GP];
+                let mut acc = [L::zero(); NP];
+                let mut sx = [L::zero(); GP];
+                let mut sy = [L::zero(); GP];
                 for b in 0..S::SUPPORT {
                     let at = ((j0 + b) * nxs + i0) * l;
-                    let mut r = [F2::zero(); NP];
-                    let mut rx = [F2::zero(); GP];
+                    let mut r = [L::zero(); NP];
+                    let mut rx = [L::zero(); GP];
                     for a in 0..S::SUPPORT {
-                        let w = F2::splat(wx[a]);
+                        let wa = L::splat(wx[a]);
                         for q in 0..NP {
                             // SAFETY: in the grid (checked by the caller).
-                            let f = unsafe { F2::load_unchecked(il, at + a * l + 2 * q) };
-                            r[q] = r[q].add(w.mul(f));
+                            let f = unsafe { L::load_unchecked(il, at + a * l + w * q) };
+                            r[q] = r[q].add(wa.mul(f));
                         }
-                        let dw = F2::splat(dwx[a]);
+                        let dw = L::splat(dwx[a]);
                         for t in 0..GP {
                             // SAFETY: as above; gq + t < NP.
-                            let f = unsafe { F2::load_unchecked(il, at + a * l + 2 * (gq + t)) };
+                            let f = unsafe { L::load_unchecked(il, at + a * l + w * (gq + t)) };
                             rx[t] = rx[t].add(dw.mul(f));
                         }
                     }
-                    let w = F2::splat(wy[b]);
+                    let wb = L::splat(wy[b]);
                     for q in 0..NP {
-                        acc[q] = acc[q].add(w.mul(r[q]));
+                        acc[q] = acc[q].add(wb.mul(r[q]));
                     }
-                    let dw = F2::splat(dwy[b]);
+                    let dw = L::splat(dwy[b]);
                     for t in 0..GP {
-                        sx[t] = sx[t].add(w.mul(rx[t]));
+                        sx[t] = sx[t].add(wb.mul(rx[t]));
                         sy[t] = sy[t].add(dw.mul(r[gq + t]));
                     }
                 }
-                for (q, o) in out.vals.iter_mut().enumerate() {
-                    // An empty output is a value not asked for.
-                    if let Some(o) = o.get_mut(block + k) {
-                        *o = acc[q / 2].lanes()[q % 2];
+                for q in 0..NP {
+                    acc[q].store(&mut vb, k * l + w * q);
+                }
+                for t in 0..GP {
+                    sx[t].store(&mut xb, (k * GP + t) * w);
+                    sy[t].store(&mut yb, (k * GP + t) * w);
+                }
+            }
+            for (q, o) in out.vals.iter_mut().enumerate() {
+                // An empty output is a value not asked for.
+                if let Some(o) = o.get_mut(block..block + bl) {
+                    for (k, o) in o.iter_mut().enumerate() {
+                        *o = vb[k * l + q];
                     }
                 }
-                if GP > 0 {
-                    let g0 = out.g0;
-                    for (q, (ox, oy)) in out.gx.iter_mut().zip(out.gy.iter_mut()).enumerate() {
-                        let (t, lane) = ((g0 + q) / 2 - gq, (g0 + q) % 2);
-                        ox[block + k] = sx[t].lanes()[lane] * idx;
-                        oy[block + k] = sy[t].lanes()[lane] * idy;
+            }
+            if GP > 0 {
+                let g0 = out.g0;
+                for (q, (ox, oy)) in out.gx.iter_mut().zip(out.gy.iter_mut()).enumerate() {
+                    // The lane of field g0 + q among the GP differentiated groups.
+                    let lane = g0 + q - w * gq;
+                    let (ox, oy) = (&mut ox[block..block + bl], &mut oy[block..block + bl]);
+                    for (k, (ox, oy)) in ox.iter_mut().zip(oy.iter_mut()).enumerate() {
+                        *ox = xb[k * w * GP + lane] * idx;
+                        *oy = yb[k * w * GP + lane] * idy;
                     }
                 }
             }
@@ -604,81 +792,129 @@ impl<S: Spline1D> SplineTransfers<S> {
     }
 
     /// Deposits at most [`BATCH`] sources into per-chunk interleaved
-    /// buffers (`2·NP` values per grid point) over the band of rows each
-    /// chunk touches.
-    fn deposit_batch<const NP: usize>(
+    /// buffers (`l` values per grid point) over the band of rows each chunk
+    /// touches, each chunk with `run`.
+    fn deposit_batch(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
         sources: &[Source],
         ws: &mut DepositWorkspace,
+        run: DepositChunk,
     ) {
         let n = pos.0.len();
-        let dims = grid.dims(stagger);
-        let (nxs, nys) = dims;
+        let (nxs, nys) = grid.dims(stagger);
         let nchunks = n.div_ceil(CHUNK);
-        let l = 2 * NP;
-        let ay = &grid.y;
         assert!(nxs >= S::SUPPORT && nys >= S::SUPPORT);
         ws.bufs[..nchunks]
             .par_iter_mut()
             .zip(ws.bands[..nchunks].par_iter_mut())
             .enumerate()
             .for_each(|(c, (buf, band))| {
-                let range = c * CHUNK..n.min((c + 1) * CHUNK);
-                // The band of rows: a clamped base never decreases with y,
-                // so the lowest and highest y give the first and last row
-                // (NaN positions are left out here and clamped into the band
-                // by `fill`).
-                let (ylo, yhi) = pos.1[range.clone()]
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
-                        (lo.min(v), hi.max(v))
-                    });
-                let base = |v: f64| clamp_base(S::eval(ay.coord(v, stagger)).0, nys, S::SUPPORT);
-                let jmin = base(ylo);
-                let jmax = base(yhi).max(jmin);
-                let rows = jmax + S::SUPPORT - jmin;
-                buf.clear();
-                let len = rows.checked_mul(nxs).and_then(|r| r.checked_mul(l));
-                buf.resize(len.expect("a deposit band that fits in memory"), 0.0);
-                let mut st = Stencils::new();
-                for start in range.clone().step_by(BLOCK) {
-                    let bl = BLOCK.min(range.end - start);
-                    st.fill::<S, false>(grid, stagger, pos, start, bl, dims, (jmin, jmax - jmin));
-                    for k in 0..bl {
-                        let p = start + k;
-                        let (i0, j0) = (st.i0[k], st.j0[k]);
-                        let (wx, wy) = (&st.wx[k], &st.wy[k]);
-                        let mut val = [0.0; BATCH];
-                        for (v, src) in val.iter_mut().zip(sources) {
-                            *v = match src.scale {
-                                Some(s) => src.values[p] * s[p],
-                                None => src.values[p],
-                            };
+                // SAFETY: the caller hands a four-lane loop only where
+                // `wide_lanes` found AVX2.
+                unsafe { run(grid, stagger, pos, sources, c, buf, band) }
+            });
+    }
+
+    /// One chunk of [`Self::deposit_batch`], `L::W · NP` lanes per grid point.
+    #[inline(always)]
+    fn deposit_chunk<L: Lane, const NP: usize>(
+        grid: &Grid,
+        stagger: Stagger,
+        pos: (&[f64], &[f64]),
+        sources: &[Source],
+        c: usize,
+        buf: &mut Vec<f64>,
+        band: &mut (usize, usize),
+    ) {
+        let n = pos.0.len();
+        let dims = grid.dims(stagger);
+        let (nxs, nys) = dims;
+        let l = L::W * NP;
+        let ay = &grid.y;
+        let range = c * CHUNK..n.min((c + 1) * CHUNK);
+        // The band of rows: a clamped base never decreases with y,
+        // so the lowest and highest y give the first and last row
+        // (NaN positions are left out here and clamped into the band
+        // by `fill`).
+        let (ylo, yhi) = pos.1[range.clone()]
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            });
+        let base = |v: f64| clamp_base(S::eval(ay.coord(v, stagger)).0, nys, S::SUPPORT);
+        let jmin = base(ylo);
+        let jmax = base(yhi).max(jmin);
+        let rows = jmax + S::SUPPORT - jmin;
+        let len = rows.checked_mul(nxs).and_then(|r| r.checked_mul(l));
+        // A slice, so that its address is not reloaded after every store.
+        let buf = cache_aligned(buf, len.expect("a deposit band that fits in memory"));
+        let mut st = Stencils::new();
+        // The block's source values, interleaved (lanes past the
+        // sources stay zero).
+        let mut vals = [0.0; BLOCK * BATCH];
+        for start in range.clone().step_by(BLOCK) {
+            let bl = BLOCK.min(range.end - start);
+            st.fill::<S, false>(grid, stagger, pos, start, bl, dims, (jmin, jmax - jmin));
+            let block = start..start + bl;
+            for (q, src) in sources.iter().enumerate() {
+                let v = &src.values[block.clone()];
+                match src.scale {
+                    Some(s) => {
+                        for (k, (v, s)) in v.iter().zip(&s[block.clone()]).enumerate() {
+                            vals[k * l + q] = v * s;
                         }
-                        let val: [F2; NP] = std::array::from_fn(|q| F2::load(&val, 2 * q));
-                        for b in 0..S::SUPPORT {
-                            let wyb = F2::splat(wy[b]);
-                            let wv: [F2; NP] = std::array::from_fn(|q| wyb.mul(val[q]));
-                            let at = ((j0 + b) * nxs + i0) * l;
-                            for a in 0..S::SUPPORT {
-                                let w = F2::splat(wx[a]);
-                                for q in 0..NP {
-                                    let i = at + a * l + 2 * q;
-                                    // SAFETY: rows j0..j0 + SUPPORT and columns
-                                    // i0..i0 + SUPPORT lie in the band's buffer.
-                                    unsafe {
-                                        let sum = F2::load_unchecked(buf, i).add(w.mul(wv[q]));
-                                        sum.store_unchecked(buf, i);
-                                    }
-                                }
+                    }
+                    None => {
+                        for (k, v) in v.iter().enumerate() {
+                            vals[k * l + q] = *v;
+                        }
+                    }
+                }
+            }
+            for k in 0..bl {
+                let (i0, j0) = (st.i0[k], st.j0[k]);
+                let (wx, wy) = (&st.wx[k], &st.wy[k]);
+                let val: [L; NP] = std::array::from_fn(|q| L::load(&vals, k * l + L::W * q));
+                for b in 0..S::SUPPORT {
+                    let wyb = L::splat(wy[b]);
+                    let wv: [L; NP] = std::array::from_fn(|q| wyb.mul(val[q]));
+                    let at = ((j0 + b) * nxs + i0) * l;
+                    for a in 0..S::SUPPORT {
+                        let w = L::splat(wx[a]);
+                        for q in 0..NP {
+                            let i = at + a * l + L::W * q;
+                            // SAFETY: rows j0..j0 + SUPPORT and columns
+                            // i0..i0 + SUPPORT lie in the band's buffer.
+                            unsafe {
+                                let sum = L::load_unchecked(buf, i).add(w.mul(wv[q]));
+                                sum.store_unchecked(buf, i);
                             }
                         }
                     }
                 }
-                *band = (jmin, rows);
-            });
+            }
+        }
+        *band = (jmin, rows);
+    }
+
+    /// [`Self::deposit_chunk`] with four lanes, compiled for AVX.
+    ///
+    /// # Safety
+    /// The processor has AVX2 ([`wide_lanes`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn deposit_chunk_avx<const NP: usize>(
+        grid: &Grid,
+        stagger: Stagger,
+        pos: (&[f64], &[f64]),
+        sources: &[Source],
+        c: usize,
+        buf: &mut Vec<f64>,
+        band: &mut (usize, usize),
+    ) {
+        Self::deposit_chunk::<F4, NP>(grid, stagger, pos, sources, c, buf, band)
     }
 }
 
@@ -705,10 +941,32 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
         }
         assert_eq!(sources.len(), out.len(), "one output per deposit source");
         for (sources, out) in sources.chunks(BATCH).zip(out.chunks_mut(BATCH)) {
-            let l = with_pairs!(sources.len(), NP, {
-                Self::deposit_batch::<NP>(grid, stagger, pos, sources, ws);
-                2 * NP
-            });
+            let nq = sources.len();
+            let l = match wide_lanes(nq) {
+                #[cfg(target_arch = "x86_64")]
+                true => with_groups!(4, nq, NP, {
+                    Self::deposit_batch(
+                        grid,
+                        stagger,
+                        pos,
+                        sources,
+                        ws,
+                        Self::deposit_chunk_avx::<NP>,
+                    );
+                    4 * NP
+                }),
+                _ => with_groups!(2, nq, NP, {
+                    Self::deposit_batch(
+                        grid,
+                        stagger,
+                        pos,
+                        sources,
+                        ws,
+                        Self::deposit_chunk::<F2, NP>,
+                    );
+                    2 * NP
+                }),
+            };
             // Each output point sums the chunk buffers in chunk order.
             let bufs = &ws.bufs[..nchunks];
             let bands = &ws.bands[..nchunks];
@@ -717,6 +975,7 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                     row.iter_mut().for_each(|v| *v = 0.0);
                     for (buf, &(j0, rows)) in bufs.iter().zip(bands) {
                         if j >= j0 && j < j0 + rows {
+                            let buf = cache_aligned_part(buf, rows * nxs * l);
                             let at = (j - j0) * nxs * l;
                             let src = &buf[at..at + nxs * l];
                             for (d, s) in row.iter_mut().zip(src.chunks_exact(l)) {
@@ -782,11 +1041,19 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                 continue;
             }
             let chunks = pieces(n, v, g_lo.saturating_sub(lo), x, y);
-            with_scratch(|il| {
-                with_pairs!(fields.len(), NP, {
-                    interleave(fields, 2 * NP, il);
-                    Self::gather_batch::<NP>(grid, stagger, pos, il, chunks)
-                })
+            let nq = fields.len();
+            with_scratch(|il| match wide_lanes(nq) {
+                #[cfg(target_arch = "x86_64")]
+                true => with_groups!(4, nq, NP, {
+                    let il = interleave(fields, 4 * NP, il);
+                    let run = Self::wide_gather_chunks::<NP>();
+                    Self::gather_batch(grid, stagger, pos, il, (4, NP), chunks, run)
+                }),
+                _ => with_groups!(2, nq, NP, {
+                    let il = interleave(fields, 2 * NP, il);
+                    let run = Self::narrow_gather_chunks::<NP>();
+                    Self::gather_batch(grid, stagger, pos, il, (2, NP), chunks, run)
+                }),
             });
         }
     }
@@ -969,50 +1236,57 @@ mod tests {
                         t.gather_gradient(&grid, st, (&x, &y), &fields, &mut xr, &mut yr);
                     }
                     // One pass for values of the first fields and gradients
-                    // of some from `g0` on (across a batch boundary when
-                    // there are more than 8) gives the same bits.
-                    let ng = nq.div_ceil(2);
-                    let g0 = nq - ng;
-                    let nv = (nq - 1).max(1);
-                    let mut v2: Vec<Vec<f64>> = (0..nv).map(|_| vec![0.0; n]).collect();
-                    let (mut gx2, mut gy2) = (v2[..ng].to_vec(), v2[..ng].to_vec());
-                    // The second value is not asked for (an empty output).
-                    if nv > 2 {
-                        v2[1] = Vec::new();
-                    }
-                    {
-                        let mut vr: Vec<&mut [f64]> = v2.iter_mut().map(|o| &mut o[..]).collect();
-                        let mut xr: Vec<&mut [f64]> = gx2.iter_mut().map(|o| &mut o[..]).collect();
-                        let mut yr: Vec<&mut [f64]> = gy2.iter_mut().map(|o| &mut o[..]).collect();
-                        t.gather_with_gradient(
-                            &grid,
-                            st,
-                            (&x, &y),
-                            &fields,
-                            &mut vr,
-                            g0,
-                            &mut xr,
-                            &mut yr,
+                    // of some from `g0` on gives the same bits: the last
+                    // half (across a batch boundary when there are more than
+                    // 8, or lane groups), and the last group of four (one
+                    // group of four lanes, or one or two pairs).
+                    let halves = (nq - nq.div_ceil(2), nq.div_ceil(2));
+                    let quad = (4 * ((nq - 1) / 4), nq - 4 * ((nq - 1) / 4));
+                    for (g0, ng) in [halves, quad] {
+                        let nv = (nq - 1).max(1);
+                        let mut v2: Vec<Vec<f64>> = (0..nv).map(|_| vec![0.0; n]).collect();
+                        let (mut gx2, mut gy2) = (vec![vec![0.0; n]; ng], vec![vec![0.0; n]; ng]);
+                        // The second value is not asked for (an empty output).
+                        if nv > 2 {
+                            v2[1] = Vec::new();
+                        }
+                        {
+                            let mut vr: Vec<&mut [f64]> =
+                                v2.iter_mut().map(|o| &mut o[..]).collect();
+                            let mut xr: Vec<&mut [f64]> =
+                                gx2.iter_mut().map(|o| &mut o[..]).collect();
+                            let mut yr: Vec<&mut [f64]> =
+                                gy2.iter_mut().map(|o| &mut o[..]).collect();
+                            t.gather_with_gradient(
+                                &grid,
+                                st,
+                                (&x, &y),
+                                &fields,
+                                &mut vr,
+                                g0,
+                                &mut xr,
+                                &mut yr,
+                            );
+                        }
+                        let bits = |a: &[Vec<f64>]| -> Vec<u64> {
+                            a.iter().flatten().map(|v| v.to_bits()).collect()
+                        };
+                        let mut want: Vec<Vec<f64>> = v[..nv].to_vec();
+                        if nv > 2 {
+                            want[1] = Vec::new();
+                        }
+                        assert_eq!(bits(&v2), bits(&want), "fused values, {st:?}, {nq} fields");
+                        assert_eq!(
+                            bits(&gx2),
+                            bits(&gx[g0..]),
+                            "fused x derivatives, {st:?}, {nq} fields"
+                        );
+                        assert_eq!(
+                            bits(&gy2),
+                            bits(&gy[g0..]),
+                            "fused y derivatives, {st:?}, {nq} fields"
                         );
                     }
-                    let bits = |a: &[Vec<f64>]| -> Vec<u64> {
-                        a.iter().flatten().map(|v| v.to_bits()).collect()
-                    };
-                    let mut want: Vec<Vec<f64>> = v[..nv].to_vec();
-                    if nv > 2 {
-                        want[1] = Vec::new();
-                    }
-                    assert_eq!(bits(&v2), bits(&want), "fused values, {st:?}, {nq} fields");
-                    assert_eq!(
-                        bits(&gx2),
-                        bits(&gx[g0..]),
-                        "fused x derivatives, {st:?}, {nq} fields"
-                    );
-                    assert_eq!(
-                        bits(&gy2),
-                        bits(&gy[g0..]),
-                        "fused y derivatives, {st:?}, {nq} fields"
-                    );
                     for q in 0..nq {
                         for p in 0..n {
                             let want = plain.gather(x[p], y[p], fields[q]);
@@ -1026,8 +1300,13 @@ mod tests {
                 }
             }
         }
-        check::<Linear>();
-        check::<Quadratic>();
-        check::<Cubic>();
+        // Four lanes where the processor has AVX2, then two lanes.
+        for narrow in [false, true] {
+            NARROW_ONLY.store(narrow, std::sync::atomic::Ordering::Relaxed);
+            check::<Linear>();
+            check::<Quadratic>();
+            check::<Cubic>();
+        }
+        NARROW_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
     }
 }
