@@ -133,6 +133,7 @@ impl GridSolver for ExplicitLagrangian {
             ptot: ctx.grid.field(Stagger::Cell),
             pcell: ctx.grid.field(Stagger::Cell),
             div: ctx.grid.field(Stagger::Cell),
+            speed: ctx.grid.field(Stagger::Node),
             maxwell: None,
             viscosity_dropped: 0,
         }))
@@ -162,6 +163,8 @@ struct ExplicitRuntime {
     pcell: Vec<f64>,
     /// `∇·uⁿ` per cell.
     div: Vec<f64>,
+    /// `|uⁿ|` per node (each node is a corner of four cells).
+    speed: Vec<f64>,
     /// Maxwell stress `ΔV (B_x² − B_y²)/2` and `ΔV B_x B_y` per cell
     /// (allocated on the first magnetic step).
     maxwell: Option<(Vec<f64>, Vec<f64>)>,
@@ -253,6 +256,16 @@ impl GridSolverRuntime for ExplicitRuntime {
         let cx = grid.x.canonical(Stagger::Cell);
         let cy = grid.y.canonical(Stagger::Cell);
         let div = &self.div;
+        self.speed.resize(s.node_u.len(), 0.0);
+        self.speed
+            .par_chunks_mut(nxn)
+            .zip(s.node_u.par_chunks(nxn).zip(s.node_v.par_chunks(nxn)))
+            .for_each(|(w, (u, v))| {
+                for (w, (u, v)) in w.iter_mut().zip(u.iter().zip(v)) {
+                    *w = u.hypot(*v);
+                }
+            });
+        let node_speed = &self.speed;
         let (speed, at) = cy
             .into_par_iter()
             .map(|j| {
@@ -271,7 +284,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                     let n00 = j * nxn + i;
                     let mut umax = 0.0f64;
                     for n in [n00, n00 + 1, n00 + nxn, n00 + nxn + 1] {
-                        umax = umax.max(s.node_u[n].hypot(s.node_v[n]));
+                        umax = umax.max(node_speed[n]);
                     }
                     let d = div[k];
                     let q = if d < 0.0 {

@@ -20,6 +20,7 @@ use crate::plugin::{
     BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
 };
 use crate::register_plugin;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
@@ -250,14 +251,32 @@ impl KhRuntime {
 impl KhRuntime {
     fn amplitude(&self, obs: &Observation) -> f64 {
         let p = obs.particles;
-        let mut acc = [[0.0f64; 3]; 2]; // per half: Σ m v cos, Σ m v sin, Σ m
-        for k in 0..p.len() {
-            let half = usize::from((p.y[k] - self.y0) / self.h >= 0.5);
-            let (s, c) = (self.k * (p.x[k] - self.x0)).sin_cos();
-            let a = &mut acc[half];
-            a[0] += p.m[k] * p.v[k] * c;
-            a[1] += p.m[k] * p.v[k] * s;
-            a[2] += p.m[k];
+        // Per half: Σ m v cos, Σ m v sin, Σ m; over fixed chunks of
+        // particles in parallel, the chunks' sums added in order (the same
+        // bits for any thread count).
+        const CHUNK: usize = 4096;
+        let partial: Vec<[[f64; 3]; 2]> = (0..p.len().div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|chunk| {
+                let mut acc = [[0.0f64; 3]; 2];
+                for k in chunk * CHUNK..p.len().min((chunk + 1) * CHUNK) {
+                    let half = usize::from((p.y[k] - self.y0) / self.h >= 0.5);
+                    let (s, c) = (self.k * (p.x[k] - self.x0)).sin_cos();
+                    let a = &mut acc[half];
+                    a[0] += p.m[k] * p.v[k] * c;
+                    a[1] += p.m[k] * p.v[k] * s;
+                    a[2] += p.m[k];
+                }
+                acc
+            })
+            .collect();
+        let mut acc = [[0.0f64; 3]; 2];
+        for part in &partial {
+            for (a, b) in acc.iter_mut().zip(part) {
+                for (a, b) in a.iter_mut().zip(b) {
+                    *a += b;
+                }
+            }
         }
         let amp = |a: [f64; 3]| 2.0 * a[0].hypot(a[1]) / a[2].max(f64::MIN_POSITIVE);
         ((amp(acc[0]).powi(2) + amp(acc[1]).powi(2)) / 2.0).sqrt()
