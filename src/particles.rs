@@ -6,6 +6,8 @@
 //! so a scene stores only what its plugins use. The store has structural
 //! methods only; algorithms borrow the columns they need.
 
+use rayon::prelude::*;
+
 /// Handle to a plugin-owned column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Column(usize);
@@ -186,8 +188,16 @@ impl Particles {
     /// Reorders all columns so that new particle `k` is old particle `order[k]`.
     pub fn permute(&mut self, order: &[usize], scratch: &mut Vec<f64>) {
         fn apply(c: &mut Vec<f64>, order: &[usize], scratch: &mut Vec<f64>) {
-            scratch.clear();
-            scratch.extend(order.iter().map(|&k| c[k]));
+            const CHUNK: usize = 8192;
+            scratch.resize(order.len(), 0.0);
+            scratch
+                .par_chunks_mut(CHUNK)
+                .zip(order.par_chunks(CHUNK))
+                .for_each(|(s, o)| {
+                    for (s, &k) in s.iter_mut().zip(o) {
+                        *s = c[k];
+                    }
+                });
             std::mem::swap(c, scratch);
         }
         for c in self.every_column_mut() {

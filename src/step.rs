@@ -966,7 +966,8 @@ impl Simulation {
         let (ax, ay) = (&self.grid.x, &self.grid.y);
         sc.keep.clear();
         sc.keep.resize(n, true);
-        let removed: usize =
+        // Particles removed, and whether any position is not finite.
+        let (removed, non_finite): (usize, bool) =
             p.x.par_iter_mut()
                 .zip(p.y.par_iter_mut())
                 .zip(p.u.par_iter_mut().zip(p.v.par_iter_mut()))
@@ -980,9 +981,9 @@ impl Simulation {
                     *x = nx;
                     *y = ny;
                     *keep = keep_x && keep_y;
-                    usize::from(!*keep)
+                    (usize::from(!*keep), !(nx.is_finite() && ny.is_finite()))
                 })
-                .sum();
+                .reduce(|| (0, false), |a, b| (a.0 + b.0, a.1 || b.1));
         if removed > 0 {
             for k in 0..n {
                 if !sc.keep[k] {
@@ -997,7 +998,9 @@ impl Simulation {
         }
         self.phases.push += t0.elapsed().as_secs_f64();
         let p = &self.particles;
-        if let Some(k) = (0..p.len()).find(|&k| !(p.x[k].is_finite() && p.y[k].is_finite())) {
+        // The first such particle, numbered after the removals.
+        let first = || (0..p.len()).find(|&k| !(p.x[k].is_finite() && p.y[k].is_finite()));
+        if let Some(k) = non_finite.then(first).flatten() {
             return Err(self.fail(
                 format!("particle {k}"),
                 "position",
