@@ -19,7 +19,7 @@ use crate::plugin::{
 };
 use crate::scenario::{EnergyShare, Scenario};
 use crate::state::{derive_primitives, FloorCounts, Floors, GridState};
-use crate::transfer::{DepositWorkspace, Source, Transfers};
+use crate::transfer::{DepositWorkspace, PreparedFields, Source, Transfers};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -103,17 +103,18 @@ pub struct Outflowed {
 
 #[derive(Debug, Default)]
 struct Scratch {
+    /// The end-of-step node velocity at the particles (for the push).
     ul: Vec<f64>,
     vl: Vec<f64>,
-    du: Vec<f64>,
-    dv: Vec<f64>,
-    de: Vec<f64>,
-    dq: Vec<f64>,
+    /// Cell fields of work per unit energy or mass, and viscous work per
+    /// unit mass.
     work: Vec<f64>,
     visc: Vec<f64>,
-    /// Node field of heat owed to particles, and its interpolation.
+    /// Node field of heat owed to particles.
     heat_nodes: Vec<f64>,
-    heat: Vec<f64>,
+    /// The node and cell fields of the grid → particle step, prepared.
+    node_fields: PreparedFields,
+    cell_fields: PreparedFields,
     /// The velocity gradient at the particles, for a volume update that
     /// asks for it: ∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y; and the time-centred node
     /// velocity when that is the one differentiated.
@@ -736,16 +737,20 @@ impl Simulation {
     }
 
     /// Step 4: FLIP increments of velocity and energy, with the PIC blend.
+    ///
+    /// The node and cell fields are prepared once; then each piece of
+    /// [`G2P_PIECE`] particles is gathered and updated while its increments
+    /// are in cache (they never make a whole-particle array).
     fn interpolate_to_particles(&mut self) -> Result<(), SimulationError> {
         let t0 = Instant::now();
         let n = self.particles.len();
         let sc = &mut self.scratch;
-        for a in [&mut sc.ul, &mut sc.vl, &mut sc.du, &mut sc.dv, &mut sc.de] {
+        for a in [&mut sc.ul, &mut sc.vl] {
             a.resize(n, 0.0);
         }
         let p = &mut self.particles;
         let s = &self.state;
-        let pos = (p.x.as_slice(), p.y.as_slice());
+        let (grid, transfers) = (&self.grid, self.transfers.as_ref());
         // The velocity gradient of a volume update comes with the node
         // gather, same stencils: of its first two fields (the end-of-step
         // velocity), or of two more (the time-centred velocity).
@@ -753,14 +758,10 @@ impl Simulation {
             .volume
             .as_ref()
             .and_then(|v| v.wants_velocity_gradient());
-        let [gux, guy, gvx, gvy] = &mut sc.grad;
-        for g in [&mut *gux, &mut *guy, &mut *gvx, &mut *gvy] {
+        for g in &mut sc.grad {
             g.resize(if want.is_some() { n } else { 0 }, 0.0);
         }
         let ng = if want.is_some() { 2 } else { 0 };
-        let mut grad_x = [gux.as_mut_slice(), gvx.as_mut_slice()];
-        let mut grad_y = [guy.as_mut_slice(), gvy.as_mut_slice()];
-        let (grad_x, grad_y) = (&mut grad_x[..ng], &mut grad_y[..ng]);
         // Heat per unit mass owed to the particles, as one node field:
         // ½|Δu_n|² for the kinetic deficit (the particle's own part is added
         // below) plus the grid solver's limiter heat h_n. Interpolated with
@@ -778,11 +779,10 @@ impl Simulation {
                 };
                 kinetic + if limiter_heat { s.node_heat[k] } else { 0.0 }
             }));
-            sc.heat.resize(n, 0.0);
         }
-        // The node fields and their outputs: velocity and increments, the
-        // time-centred velocity (a lane pair of its own, differentiated; no
-        // values, so empty outputs) and the heat, as present.
+        // The node fields: velocity and increments, the time-centred
+        // velocity (a lane pair of its own, differentiated; no values) and
+        // the heat, as present.
         let mut fields: [&[f64]; 7] = [
             &s.node_ul,
             &s.node_vl,
@@ -791,15 +791,6 @@ impl Simulation {
             &[],
             &[],
             &[],
-        ];
-        let mut vals: [&mut [f64]; 7] = [
-            &mut sc.ul,
-            &mut sc.vl,
-            &mut sc.du,
-            &mut sc.dv,
-            &mut [],
-            &mut [],
-            &mut [],
         ];
         let mut nf = 4;
         let grad_from = match want {
@@ -810,22 +801,12 @@ impl Simulation {
             }
             _ => 0,
         };
+        let heat_at = nf;
         if extra_heat {
             fields[nf] = &sc.heat_nodes;
-            vals[nf] = &mut sc.heat;
             nf += 1;
         }
-        // One pass over the particles for every node field.
-        self.transfers.gather_with_gradient(
-            &self.grid,
-            Stagger::Node,
-            pos,
-            &fields[..nf],
-            &mut vals[..nf],
-            grad_from,
-            grad_x,
-            grad_y,
-        );
+        transfers.prepare(grid, Stagger::Node, &fields[..nf], &mut sc.node_fields);
         // The cell's work goes to its particles: the pressure part either in
         // proportion to each particle's internal energy (`adiabatic`: every
         // particle of a cell changes e by the same factor, as in an adiabatic
@@ -863,63 +844,116 @@ impl Simulation {
                     .zip(&s.cell_mass)
                     .map(|(w, m)| if *m > 0.0 { w / m } else { 0.0 }),
             );
-        sc.dq.resize(n, 0.0);
-        self.transfers.gather(
-            &self.grid,
+        transfers.prepare(
+            grid,
             Stagger::Cell,
-            pos,
             &[&sc.work, &sc.visc],
-            &mut [&mut sc.de, &mut sc.dq],
+            &mut sc.cell_fields,
         );
         let a = self.pic_fraction;
         let adiabatic = self.energy_share == EnergyShare::Adiabatic;
-        let (ul, vl, du, dv, de, dq) = (&sc.ul, &sc.vl, &sc.du, &sc.dv, &sc.de, &sc.dq);
-        let heat_p = &sc.heat;
         let floor = self.floors.and_then(|f| f.specific_energy).unwrap_or(0.0);
         let healthy = |e: f64, u: f64, v: f64| {
             (e > 0.0 && e >= floor) && e.is_finite() && u.is_finite() && v.is_finite()
         };
+        // The pieces: the particles' velocity and energy, the node velocity
+        // the push needs, the velocity gradient the volume update needs.
+        let count = n.div_ceil(G2P_PIECE);
+        let mut u = pieces_of(&mut p.u, count).into_iter();
+        let mut v = pieces_of(&mut p.v, count).into_iter();
+        let mut e = pieces_of(&mut p.e, count).into_iter();
+        let mut ul = pieces_of(&mut sc.ul, count).into_iter();
+        let mut vl = pieces_of(&mut sc.vl, count).into_iter();
+        let [gux, guy, gvx, gvy] = &mut sc.grad;
+        let mut g = [gux, guy, gvx, gvy].map(|g| pieces_of(g, count).into_iter());
+        let pieces: Vec<_> = (0..count)
+            .map(|_| {
+                fn next<'a>(i: &mut std::vec::IntoIter<&'a mut [f64]>) -> &'a mut [f64] {
+                    i.next().expect("one piece per column")
+                }
+                let [ux, uy, vx, vy] = &mut g;
+                (
+                    [next(&mut u), next(&mut v), next(&mut e)],
+                    [next(&mut ul), next(&mut vl)],
+                    [next(ux), next(uy), next(vx), next(vy)],
+                )
+            })
+            .collect();
+        let (node_fields, cell_fields) = (&sc.node_fields, &sc.cell_fields);
+        let (x, y) = (p.x.as_slice(), p.y.as_slice());
         // The update and the health check in one pass: the first particle
         // that fails, if any.
-        // Fixed chunks zipped, a plain loop inside (a per-particle zip of
-        // parallel iterators costs more than the update).
-        const C: usize = 4096;
-        let mut bad =
-            p.u.par_chunks_mut(C)
-                .zip(p.v.par_chunks_mut(C))
-                .zip(p.e.par_chunks_mut(C))
-                .enumerate()
-                .flat_map_iter(|(c, ((us, vs), es))| {
-                    let mut first_bad = None;
-                    for (i, ((u, v), e)) in us
-                        .iter_mut()
-                        .zip(vs.iter_mut())
-                        .zip(es.iter_mut())
-                        .enumerate()
+        let mut bad = pieces
+            .into_par_iter()
+            .enumerate()
+            .map_init(
+                PieceIncrements::default,
+                |inc, (c, ([u, v, e], [ul, vl], grad))| {
+                    let start = c * G2P_PIECE;
+                    let r = start..start + u.len();
+                    let pos = (&x[r.clone()], &y[r]);
+                    inc.resize(u.len(), extra_heat);
+                    let PieceIncrements {
+                        du,
+                        dv,
+                        de,
+                        dq,
+                        heat: heat_p,
+                    } = inc;
                     {
-                        let k = c * C + i;
-                        let (u0, v0) = (*u, *v);
-                        *u = (1.0 - a) * (u0 + du[k]) + a * ul[k];
-                        *v = (1.0 - a) * (v0 + dv[k]) + a * vl[k];
-                        let mut gain = if adiabatic { de[k] * *e } else { de[k] } + dq[k];
+                        let mut vals: [&mut [f64]; 7] = [ul, vl, du, dv, &mut [], &mut [], &mut []];
                         if extra_heat {
-                            gain += heat_p[k];
+                            vals[heat_at] = heat_p;
+                        }
+                        let [ux, uy, vx, vy] = grad;
+                        let (mut gx, mut gy) = ([ux, vx], [uy, vy]);
+                        transfers.gather_prepared(
+                            grid,
+                            node_fields,
+                            pos,
+                            &mut vals[..nf],
+                            grad_from,
+                            &mut gx[..ng],
+                            &mut gy[..ng],
+                        );
+                    }
+                    transfers.gather_prepared(
+                        grid,
+                        cell_fields,
+                        pos,
+                        &mut [de, dq],
+                        0,
+                        &mut [],
+                        &mut [],
+                    );
+                    let mut first_bad = None;
+                    for (i, ((u, v), e)) in
+                        u.iter_mut().zip(v.iter_mut()).zip(e.iter_mut()).enumerate()
+                    {
+                        let (u0, v0) = (*u, *v);
+                        *u = (1.0 - a) * (u0 + du[i]) + a * ul[i];
+                        *v = (1.0 - a) * (v0 + dv[i]) + a * vl[i];
+                        let mut gain = if adiabatic { de[i] * *e } else { de[i] } + dq[i];
+                        if extra_heat {
+                            gain += heat_p[i];
                         }
                         if heat {
                             // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu
                             // minus the particle's own, never negative for pure FLIP
                             // (Jensen), summing to the grid's exactly.
                             let own_gain = 0.5 * (*u * *u + *v * *v - u0 * u0 - v0 * v0);
-                            gain += u0 * du[k] + v0 * dv[k] - own_gain;
+                            gain += u0 * du[i] + v0 * dv[i] - own_gain;
                         }
                         *e += gain;
                         if !healthy(*e, *u, *v) && first_bad.is_none() {
-                            first_bad = Some(k);
+                            first_bad = Some(start + i);
                         }
                     }
                     first_bad
-                })
-                .min();
+                },
+            )
+            .flatten()
+            .min();
         if bad.is_some() && floor > 0.0 {
             // The scenario asked for an energy floor: raise every finite
             // particle below it (counted, with the energy added); anything
@@ -1009,6 +1043,41 @@ impl Simulation {
             ));
         }
         Ok(())
+    }
+}
+
+/// Particles per piece of the grid → particle step: small enough that a
+/// piece's increments stay in cache, large enough to share two threads'
+/// work evenly.
+const G2P_PIECE: usize = 2048;
+
+/// `v` in `count` pieces of [`G2P_PIECE`] (empty pieces when `v` is empty:
+/// a column not asked for).
+fn pieces_of(v: &mut [f64], count: usize) -> Vec<&mut [f64]> {
+    if v.is_empty() {
+        (0..count).map(|_| &mut [][..]).collect()
+    } else {
+        v.chunks_mut(G2P_PIECE).collect()
+    }
+}
+
+/// One thread's increments of a piece of particles: node velocity change,
+/// cell work, viscous work, heat.
+#[derive(Debug, Default)]
+struct PieceIncrements {
+    du: Vec<f64>,
+    dv: Vec<f64>,
+    de: Vec<f64>,
+    dq: Vec<f64>,
+    heat: Vec<f64>,
+}
+
+impl PieceIncrements {
+    fn resize(&mut self, len: usize, heat: bool) {
+        for a in [&mut self.du, &mut self.dv, &mut self.de, &mut self.dq] {
+            a.resize(len, 0.0);
+        }
+        self.heat.resize(if heat { len } else { 0 }, 0.0);
     }
 }
 
@@ -1204,8 +1273,9 @@ mod tests {
         for velocity in ["time_centred", "end_of_step"] {
             for heat in [true, false] {
                 let sets = [
-                    "grid.nx=16".to_string(),
-                    "grid.ny=16".to_string(),
+                    // 4096 particles: two pieces of the grid → particle step.
+                    "grid.nx=32".to_string(),
+                    "grid.ny=32".to_string(),
                     format!("volume.velocity=\"{velocity}\""),
                     format!("particles.heat_kinetic_deficit={heat}"),
                 ];
@@ -1217,6 +1287,7 @@ mod tests {
                 sim.grid_current = false;
                 let dt = sim.time_step(1.0).unwrap();
                 sim.solver.advance(&sim.grid, &mut sim.state, dt);
+                let before = sim.particles.clone();
                 sim.interpolate_to_particles().unwrap();
                 let (s, p, t) = (&sim.state, &sim.particles, sim.transfers.as_ref());
                 let n = p.len();
@@ -1256,18 +1327,64 @@ mod tests {
                         "{velocity}, heat {heat}: {name}"
                     );
                 }
-                let mut v: Vec<Vec<f64>> = vec![vec![0.0; n]; 4];
-                let [a, b, c, d] = &mut v[..] else {
+                // The node and cell values, and the FLIP update done plainly.
+                let sc = &sim.scratch;
+                let mut v: Vec<Vec<f64>> = vec![vec![0.0; n]; 7];
+                let [a, b, c, d, de, dq, h] = &mut v[..] else {
                     unreachable!()
                 };
-                let fields: [&[f64]; 4] = [&s.node_ul, &s.node_vl, &s.node_du, &s.node_dv];
-                t.gather(&sim.grid, Stagger::Node, pos, &fields, &mut [a, b, c, d]);
-                let sc = &sim.scratch;
-                for (k, got) in [&sc.ul, &sc.vl, &sc.du, &sc.dv].iter().enumerate() {
+                let fields: [&[f64]; 5] = [
+                    &s.node_ul,
+                    &s.node_vl,
+                    &s.node_du,
+                    &s.node_dv,
+                    &sc.heat_nodes,
+                ];
+                // The heat field: the kinetic deficit, the limiter's heat.
+                let extra = heat || s.node_heat_active;
+                let nf = if extra { 5 } else { 4 };
+                let mut outs: [&mut [f64]; 5] = [a, b, c, d, h];
+                t.gather(
+                    &sim.grid,
+                    Stagger::Node,
+                    pos,
+                    &fields[..nf],
+                    &mut outs[..nf],
+                );
+                let cells: [&[f64]; 2] = [&sc.work, &sc.visc];
+                t.gather(
+                    &sim.grid,
+                    Stagger::Cell,
+                    pos,
+                    &cells,
+                    &mut [&mut de[..], &mut dq[..]],
+                );
+                for (k, got) in [&sc.ul, &sc.vl].iter().enumerate() {
                     assert_eq!(
                         bits(got),
                         bits(&v[k]),
                         "{velocity}, heat {heat}: node value {k}"
+                    );
+                }
+                assert_eq!(sim.pic_fraction, 0.0, "pure FLIP in this scene");
+                assert_eq!(sim.energy_share, EnergyShare::Adiabatic);
+                #[allow(clippy::needless_range_loop)]
+                for k in 0..n {
+                    let (u0, v0, e0) = (before.u[k], before.v[k], before.e[k]);
+                    let (u, w) = (u0 + v[2][k], v0 + v[3][k]);
+                    let mut gain = v[4][k] * e0 + v[5][k];
+                    if extra {
+                        gain += v[6][k];
+                    }
+                    if heat {
+                        gain +=
+                            u0 * v[2][k] + v0 * v[3][k] - 0.5 * (u * u + w * w - u0 * u0 - v0 * v0);
+                    }
+                    let got = [p.u[k], p.v[k], p.e[k]].map(f64::to_bits);
+                    assert_eq!(
+                        got,
+                        [u, w, e0 + gain].map(f64::to_bits),
+                        "{velocity}, heat {heat}: particle {k}"
                     );
                 }
             }

@@ -153,6 +153,32 @@ pub trait Transfers: Send + Sync + Debug {
         out_x: &mut [&mut [f64]],
         out_y: &mut [&mut [f64]],
     );
+    /// Makes `fields` ready for [`Transfers::gather_prepared`], which a
+    /// caller then runs on pieces of the particles from its own parallel
+    /// loop (so that it can use each piece's values while they are in
+    /// cache). The default keeps plain copies.
+    fn prepare(&self, grid: &Grid, stagger: Stagger, fields: &[&[f64]], out: &mut PreparedFields) {
+        let _ = grid;
+        out.keep_copies(stagger, fields);
+    }
+    /// [`Transfers::gather_with_gradient`] of prepared fields for the
+    /// particles at `pos` (a piece of them, typically), on this thread.
+    /// The default calls `gather_with_gradient` on the copies.
+    #[allow(clippy::too_many_arguments)]
+    fn gather_prepared(
+        &self,
+        grid: &Grid,
+        fields: &PreparedFields,
+        pos: (&[f64], &[f64]),
+        out: &mut [&mut [f64]],
+        grad_from: usize,
+        out_x: &mut [&mut [f64]],
+        out_y: &mut [&mut [f64]],
+    ) {
+        let copies = fields.copies();
+        let st = fields.stagger();
+        self.gather_with_gradient(grid, st, pos, &copies, out, grad_from, out_x, out_y);
+    }
 }
 
 /// Transfers for any [`Spline1D`].
@@ -180,11 +206,11 @@ fn clamp_base(b: isize, len: usize, support: usize) -> usize {
 /// Fields of one pass; more are done in several passes.
 const BATCH: usize = 8;
 
-/// The loops over one chunk of a gather: grid, lattice, positions,
-/// interleaved fields, chunk index, first differentiated lane group, outputs.
+/// The loops over a piece of a gather: grid, lattice, the piece's
+/// positions, interleaved fields, first differentiated lane group, outputs.
 ///
 /// Unsafe to call: a four-lane loop needs AVX2 (see [`wide_lanes`]).
-type GatherChunk = unsafe fn(&Grid, Stagger, (&[f64], &[f64]), &[f64], usize, usize, &mut Pieces);
+type GatherChunk = unsafe fn(&Grid, Stagger, (&[f64], &[f64]), &[f64], usize, &mut Pieces);
 /// The loops over one chunk of a deposit: grid, lattice, positions,
 /// sources, chunk index, the chunk's buffer and band of rows. Unsafe to
 /// call, as [`GatherChunk`].
@@ -417,17 +443,78 @@ fn wide_lanes(nq: usize) -> bool {
 
 thread_local! {
     /// This thread's reusable copy of the interleaved fields of a gather.
-    static INTERLEAVED: std::cell::RefCell<Vec<f64>> = const { std::cell::RefCell::new(Vec::new()) };
+    static PREPARED: std::cell::RefCell<PreparedFields> = std::cell::RefCell::new(PreparedFields::default());
 }
 
-/// Runs `f` with this thread's scratch vector, or with a fresh one when a
-/// call further up this thread's stack holds it (a gather run inside a
-/// rayon task that this thread stole while waiting in another gather).
-fn with_scratch<R>(f: impl FnOnce(&mut Vec<f64>) -> R) -> R {
-    INTERLEAVED.with(|cell| match cell.try_borrow_mut() {
+/// Runs `f` with this thread's prepared-fields scratch, or with a fresh one
+/// when a call further up this thread's stack holds it (a gather run inside
+/// a rayon task that this thread stole while waiting in another gather).
+fn with_scratch<R>(f: impl FnOnce(&mut PreparedFields) -> R) -> R {
+    PREPARED.with(|cell| match cell.try_borrow_mut() {
         Ok(mut v) => f(&mut v),
-        Err(_) => f(&mut Vec::new()),
+        Err(_) => f(&mut PreparedFields::default()),
     })
+}
+
+/// Grid fields made ready once for many gathers by
+/// [`Transfers::prepare`], then read by [`Transfers::gather_prepared`]
+/// from the caller's own loop over pieces of the particles. Reused from
+/// step to step, it allocates only when the fields grow.
+#[derive(Debug, Default)]
+pub struct PreparedFields {
+    stagger: Option<Stagger>,
+    fields: usize,
+    /// The fields interleaved, [`BATCH`] per buffer ([`SplineTransfers`]).
+    batches: Vec<Interleaved>,
+    /// Plain copies (the trait's default implementation).
+    copies: Vec<Vec<f64>>,
+}
+
+/// One batch of interleaved fields.
+#[derive(Debug, Default)]
+struct Interleaved {
+    buf: Vec<f64>,
+    /// Values in use, from the first cache line of `buf`.
+    len: usize,
+    /// Fields, lanes per group, groups.
+    nq: usize,
+    w: usize,
+    np: usize,
+}
+
+impl PreparedFields {
+    /// The lattice of the prepared fields (panics before any preparation).
+    pub fn stagger(&self) -> Stagger {
+        self.stagger.expect("fields prepared by Transfers::prepare")
+    }
+
+    /// How many fields are prepared.
+    pub fn len(&self) -> usize {
+        self.fields
+    }
+
+    /// Whether no field is prepared.
+    pub fn is_empty(&self) -> bool {
+        self.fields == 0
+    }
+
+    /// Keeps plain copies of `fields` (for a kernel without an interleaved
+    /// layout of its own; see [`PreparedFields::copies`]).
+    pub fn keep_copies(&mut self, stagger: Stagger, fields: &[&[f64]]) {
+        self.stagger = Some(stagger);
+        self.fields = fields.len();
+        self.batches.clear();
+        self.copies.resize_with(fields.len(), Vec::new);
+        for (c, f) in self.copies.iter_mut().zip(fields) {
+            c.clear();
+            c.extend_from_slice(f);
+        }
+    }
+
+    /// The copies kept by [`PreparedFields::keep_copies`].
+    pub fn copies(&self) -> Vec<&[f64]> {
+        self.copies.iter().map(|c| c.as_slice()).collect()
+    }
 }
 
 /// Grid points per block of the interleaving loop.
@@ -498,38 +585,15 @@ fn chunked<'a>(outs: &'a mut [&mut [f64]], n: usize) -> Vec<Vec<&'a mut [f64]>> 
     per_chunk
 }
 
-/// Output pieces of one chunk: values of the first `vals.len()` fields of
-/// a batch, x and y derivatives of the `gx.len()` from `g0` on.
-struct Pieces<'a> {
+/// The outputs of one batch for a piece of the particles: values of the
+/// first `vals.len()` fields of the batch, x and y derivatives of the
+/// `gx.len()` from field `g0` on.
+struct Pieces<'a, 'v, 'x, 'y> {
     len: usize,
-    vals: Vec<&'a mut [f64]>,
+    vals: &'a mut [&'v mut [f64]],
     g0: usize,
-    gx: Vec<&'a mut [f64]>,
-    gy: Vec<&'a mut [f64]>,
-}
-
-/// The output pieces of every chunk: `n` particles, values, derivatives
-/// (from field `g0` of the batch on).
-fn pieces<'a>(
-    n: usize,
-    vals: &'a mut [&mut [f64]],
-    g0: usize,
-    gx: &'a mut [&mut [f64]],
-    gy: &'a mut [&mut [f64]],
-) -> Vec<Pieces<'a>> {
-    let (v, x, y) = (chunked(vals, n), chunked(gx, n), chunked(gy, n));
-    v.into_iter()
-        .zip(x)
-        .zip(y)
-        .enumerate()
-        .map(|(c, ((vals, gx), gy))| Pieces {
-            len: GATHER_CHUNK.min(n - c * GATHER_CHUNK),
-            vals,
-            g0,
-            gx,
-            gy,
-        })
-        .collect()
+    gx: &'a mut [&'x mut [f64]],
+    gy: &'a mut [&'y mut [f64]],
 }
 
 /// Splits off and returns the first `k` outputs (or all there are).
@@ -610,63 +674,21 @@ impl Stencils {
 // counter; the compiler unrolls them.
 #[allow(clippy::needless_range_loop)]
 impl<S: Spline1D> SplineTransfers<S> {
-    /// Interpolates and differentiates at most [`BATCH`] interleaved
-    /// fields, `w · np` values per grid point, with `run[0]` for a chunk
-    /// without derivatives, `run[1]` for derivatives of one lane group and
-    /// `run[2]` for all.
-    #[allow(clippy::too_many_arguments)]
-    fn gather_batch(
-        grid: &Grid,
-        stagger: Stagger,
-        pos: (&[f64], &[f64]),
-        il: &[f64],
-        (w, np): (usize, usize),
-        chunks: Vec<Pieces>,
-        run: [GatherChunk; 3],
-    ) {
-        let (nxs, nys) = grid.dims(stagger);
-        // Every stencil point of a clamped base lies inside the grid, so the
-        // unchecked loads of `gather_chunk` stay in `il`.
-        let points = nxs.checked_mul(nys).and_then(|p| p.checked_mul(w * np));
-        assert!(points.is_some_and(|p| il.len() >= p) && nxs >= S::SUPPORT && nys >= S::SUPPORT);
-        chunks
-            .into_par_iter()
-            .enumerate()
-            .for_each(|(c, mut pieces)| {
-                // Derivatives for the lane groups that hold the gradient
-                // fields only: none, one group (a velocity), or all.
-                let ng = pieces.gx.len();
-                let (first, last) = (pieces.g0 / w, (pieces.g0 + ng.max(1) - 1) / w);
-                let p = &mut pieces;
-                // SAFETY: the caller hands four-lane loops only where
-                // `wide_lanes` found AVX2.
-                unsafe {
-                    match (ng, last - first) {
-                        (0, _) => run[0](grid, stagger, pos, il, c, 0, p),
-                        (_, 0) => run[1](grid, stagger, pos, il, c, first, p),
-                        _ => run[2](grid, stagger, pos, il, c, 0, p),
-                    }
-                }
-            });
-    }
-
     /// [`Self::gather_chunk`] with four lanes, compiled for AVX.
     ///
     /// # Safety
     /// The processor has AVX2 ([`wide_lanes`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    #[allow(clippy::too_many_arguments)]
     unsafe fn gather_chunk_avx<const NP: usize, const GP: usize>(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
         il: &[f64],
-        c: usize,
         gq: usize,
         out: &mut Pieces,
     ) {
-        Self::gather_chunk::<F4, NP, GP>(grid, stagger, pos, il, c, gq, out)
+        Self::gather_chunk::<F4, NP, GP>(grid, stagger, pos, il, gq, out)
     }
 
     /// The chunk loops of a four-lane gather (to be called only after
@@ -689,16 +711,15 @@ impl<S: Spline1D> SplineTransfers<S> {
         ]
     }
 
-    /// One chunk of [`Self::gather_batch`]: values of every lane group,
-    /// and derivatives of the `GP` groups from group `gq` on.
+    /// One batch of [`Transfers::gather_prepared`] for the particles at
+    /// `pos`: values of every lane group, and derivatives of the `GP` groups
+    /// from group `gq` on. The caller has checked that `il` covers the grid.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn gather_chunk<L: Lane, const NP: usize, const GP: usize>(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
         il: &[f64],
-        c: usize,
         gq: usize,
         out: &mut Pieces,
     ) {
@@ -717,7 +738,7 @@ impl<S: Spline1D> SplineTransfers<S> {
         let mut yb = [0.0; BLOCK * BATCH];
         for block in (0..out.len).step_by(BLOCK) {
             let bl = BLOCK.min(out.len - block);
-            let start = c * GATHER_CHUNK + block;
+            let start = block;
             if GP > 0 {
                 st.fill::<S, true>(grid, stagger, pos, start, bl, dims, (0, nys - S::SUPPORT));
             } else {
@@ -1023,38 +1044,116 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
         out_y: &mut [&mut [f64]],
     ) {
         let n = pos.0.len();
-        let (nv, ng) = (out.len(), out_x.len());
-        assert!(nv <= fields.len() && grad_from + ng <= fields.len());
-        assert_eq!(ng, out_y.len(), "one y derivative per x derivative");
+        assert!(out.len() <= fields.len() && grad_from + out_x.len() <= fields.len());
+        assert_eq!(
+            out_x.len(),
+            out_y.len(),
+            "one y derivative per x derivative"
+        );
         if n == 0 {
             return;
         }
+        with_scratch(|prep| {
+            self.prepare(grid, stagger, fields, prep);
+            // Pieces of the particles in parallel.
+            let (v, x, y) = (chunked(out, n), chunked(out_x, n), chunked(out_y, n));
+            v.into_par_iter()
+                .zip(x)
+                .zip(y)
+                .enumerate()
+                .for_each(|(c, ((mut v, mut x), mut y))| {
+                    let r = c * GATHER_CHUNK..n.min((c + 1) * GATHER_CHUNK);
+                    let pos = (&pos.0[r.clone()], &pos.1[r]);
+                    self.gather_prepared(grid, prep, pos, &mut v, grad_from, &mut x, &mut y);
+                });
+        });
+    }
+
+    fn prepare(&self, grid: &Grid, stagger: Stagger, fields: &[&[f64]], out: &mut PreparedFields) {
+        let _ = grid;
+        out.stagger = Some(stagger);
+        out.fields = fields.len();
+        out.copies.clear();
+        let nb = fields.len().div_ceil(BATCH);
+        out.batches.resize_with(nb, Interleaved::default);
+        for (batch, fields) in out.batches.iter_mut().zip(fields.chunks(BATCH)) {
+            let nq = fields.len();
+            let w = if wide_lanes(nq) { 4 } else { 2 };
+            let np = nq.div_ceil(w);
+            batch.len = interleave(fields, w * np, &mut batch.buf).len();
+            (batch.nq, batch.w, batch.np) = (nq, w, np);
+        }
+    }
+
+    fn gather_prepared(
+        &self,
+        grid: &Grid,
+        fields: &PreparedFields,
+        pos: (&[f64], &[f64]),
+        out: &mut [&mut [f64]],
+        grad_from: usize,
+        out_x: &mut [&mut [f64]],
+        out_y: &mut [&mut [f64]],
+    ) {
+        let n = pos.0.len();
+        let (nv, ng) = (out.len(), out_x.len());
+        assert!(nv <= fields.len() && grad_from + ng <= fields.len());
+        assert_eq!(ng, out_y.len(), "one y derivative per x derivative");
+        if fields.batches.is_empty() {
+            // Prepared by the trait's default (plain copies).
+            let copies = fields.copies();
+            let st = fields.stagger();
+            return self.gather_with_gradient(grid, st, pos, &copies, out, grad_from, out_x, out_y);
+        }
+        let stagger = fields.stagger();
+        let (nxs, nys) = grid.dims(stagger);
         // Batches of fields; each takes the outputs that fall in it.
         let mut rest = (out, out_x, out_y);
-        for (b, fields) in fields.chunks(BATCH).enumerate() {
-            let (lo, hi) = (b * BATCH, b * BATCH + fields.len());
-            let v = take_front(&mut rest.0, nv.min(hi).saturating_sub(lo));
+        for (b, batch) in fields.batches.iter().enumerate() {
+            let (lo, hi) = (b * BATCH, b * BATCH + batch.nq);
+            let vals = take_front(&mut rest.0, nv.min(hi).saturating_sub(lo));
             let (g_lo, g_hi) = (grad_from.max(lo), (grad_from + ng).min(hi));
             let k = g_hi.saturating_sub(g_lo);
-            let (x, y) = (take_front(&mut rest.1, k), take_front(&mut rest.2, k));
-            if v.is_empty() && x.is_empty() {
+            let (gx, gy) = (take_front(&mut rest.1, k), take_front(&mut rest.2, k));
+            if vals.is_empty() && gx.is_empty() {
                 continue;
             }
-            let chunks = pieces(n, v, g_lo.saturating_sub(lo), x, y);
-            let nq = fields.len();
-            with_scratch(|il| match wide_lanes(nq) {
+            let (w, np) = (batch.w, batch.np);
+            let il = cache_aligned_part(&batch.buf, batch.len);
+            // Every stencil point of a clamped base lies inside the grid, so
+            // the unchecked loads of `gather_chunk` stay in `il`.
+            let points = nxs.checked_mul(nys).and_then(|p| p.checked_mul(w * np));
+            assert!(
+                points.is_some_and(|p| il.len() >= p) && nxs >= S::SUPPORT && nys >= S::SUPPORT,
+                "fields prepared on this grid"
+            );
+            assert!(vals.iter().all(|o| o.is_empty() || o.len() >= n));
+            assert!(gx.iter().chain(gy.iter()).all(|o| o.len() >= n));
+            let g0 = g_lo.saturating_sub(lo);
+            let mut out = Pieces {
+                len: n,
+                vals,
+                g0,
+                gx,
+                gy,
+            };
+            let run = match w {
                 #[cfg(target_arch = "x86_64")]
-                true => with_groups!(4, nq, NP, {
-                    let il = interleave(fields, 4 * NP, il);
-                    let run = Self::wide_gather_chunks::<NP>();
-                    Self::gather_batch(grid, stagger, pos, il, (4, NP), chunks, run)
-                }),
-                _ => with_groups!(2, nq, NP, {
-                    let il = interleave(fields, 2 * NP, il);
-                    let run = Self::narrow_gather_chunks::<NP>();
-                    Self::gather_batch(grid, stagger, pos, il, (2, NP), chunks, run)
-                }),
-            });
+                4 => with_groups!(4, batch.nq, NP, Self::wide_gather_chunks::<NP>()),
+                _ => with_groups!(2, batch.nq, NP, Self::narrow_gather_chunks::<NP>()),
+            };
+            // Derivatives for the lane groups that hold the gradient fields
+            // only: none, one group (a velocity), or all.
+            let (first, last) = (g0 / w, (g0 + k.max(1) - 1) / w);
+            // SAFETY: four-lane batches come from `prepare` only where
+            // `wide_lanes` found AVX2.
+            unsafe {
+                match (k, last - first) {
+                    (0, _) => run[0](grid, stagger, pos, il, 0, &mut out),
+                    (_, 0) => run[1](grid, stagger, pos, il, first, &mut out),
+                    _ => run[2](grid, stagger, pos, il, 0, &mut out),
+                }
+            }
         }
     }
 }
@@ -1301,6 +1400,8 @@ mod tests {
             }
         }
         // Four lanes where the processor has AVX2, then two lanes.
+        // (`gather_with_gradient` itself runs `prepare` and, piece by piece,
+        // `gather_prepared`.)
         for narrow in [false, true] {
             NARROW_ONLY.store(narrow, std::sync::atomic::Ordering::Relaxed);
             check::<Linear>();
@@ -1308,5 +1409,106 @@ mod tests {
             check::<Cubic>();
         }
         NARROW_ONLY.store(false, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// A kernel with only the required methods, as a user's might be.
+    #[derive(Debug)]
+    struct Bare(SplineTransfers<Quadratic>);
+
+    impl Transfers for Bare {
+        fn support(&self) -> usize {
+            self.0.support()
+        }
+        fn deposit(
+            &self,
+            grid: &Grid,
+            stagger: Stagger,
+            pos: (&[f64], &[f64]),
+            sources: &[Source],
+            out: &mut [&mut [f64]],
+            ws: &mut DepositWorkspace,
+        ) {
+            self.0.deposit(grid, stagger, pos, sources, out, ws)
+        }
+        fn gather(
+            &self,
+            grid: &Grid,
+            stagger: Stagger,
+            pos: (&[f64], &[f64]),
+            fields: &[&[f64]],
+            out: &mut [&mut [f64]],
+        ) {
+            self.0.gather(grid, stagger, pos, fields, out)
+        }
+        fn gather_gradient(
+            &self,
+            grid: &Grid,
+            stagger: Stagger,
+            pos: (&[f64], &[f64]),
+            fields: &[&[f64]],
+            out_x: &mut [&mut [f64]],
+            out_y: &mut [&mut [f64]],
+        ) {
+            self.0
+                .gather_gradient(grid, stagger, pos, fields, out_x, out_y)
+        }
+    }
+
+    /// Prepared fields gathered piece by piece give the bits of one whole
+    /// gather, with the interleaved preparation and with the trait's
+    /// default (plain copies), on both lattices.
+    #[test]
+    fn prepared_gathers_by_pieces_equal_one_whole_gather() {
+        let grid = Grid::new(
+            Axis::new(12, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+            Axis::new(9, -0.5, 0.4, Boundary::Wall, Boundary::Outflow),
+        );
+        let n = 3001;
+        let wave = |k: usize, a: f64| (a * k as f64).sin();
+        let x: Vec<f64> = (0..n).map(|k| 0.5 + 0.55 * wave(k, 0.37)).collect();
+        let y: Vec<f64> = (0..n).map(|k| -0.05 + 0.5 * wave(k, 0.61)).collect();
+        let kernels: [&dyn Transfers; 2] = [
+            &SplineTransfers::<Quadratic>::default(),
+            &Bare(SplineTransfers::default()),
+        ];
+        for st in [Stagger::Node, Stagger::Cell] {
+            let len = grid.field(st).len();
+            let fields: Vec<Vec<f64>> = (0..5)
+                .map(|q| (0..len).map(|g| wave(g + 7 * q, 0.23)).collect())
+                .collect();
+            let fields: Vec<&[f64]> = fields.iter().map(|f| f.as_slice()).collect();
+            // Values of the first three, gradients of the last two.
+            let gather = |t: &dyn Transfers, piece: Option<usize>| -> Vec<Vec<f64>> {
+                let mut o: Vec<Vec<f64>> = vec![vec![0.0; n]; 7];
+                let mut prep = PreparedFields::default();
+                t.prepare(&grid, st, &fields, &mut prep);
+                let step = piece.unwrap_or(n);
+                for start in (0..n).step_by(step) {
+                    let r = start..n.min(start + step);
+                    let mut parts: Vec<&mut [f64]> =
+                        o.iter_mut().map(|o| &mut o[r.clone()]).collect();
+                    let (vals, grads) = parts.split_at_mut(3);
+                    let (gx, gy) = grads.split_at_mut(2);
+                    let pos = (&x[r.clone()], &y[r]);
+                    match piece {
+                        Some(_) => t.gather_prepared(&grid, &prep, pos, vals, 3, gx, gy),
+                        None => t.gather_with_gradient(&grid, st, pos, &fields, vals, 3, gx, gy),
+                    }
+                }
+                o
+            };
+            let bits =
+                |a: &[Vec<f64>]| -> Vec<u64> { a.iter().flatten().map(|v| v.to_bits()).collect() };
+            let whole = bits(&gather(kernels[0], None));
+            for t in kernels {
+                for piece in [64, 700, n] {
+                    assert_eq!(
+                        bits(&gather(t, Some(piece))),
+                        whole,
+                        "{st:?}, {t:?}, pieces of {piece}"
+                    );
+                }
+            }
+        }
     }
 }
