@@ -781,7 +781,8 @@ impl Simulation {
             }));
         }
         // The node fields: velocity and increments, the time-centred
-        // velocity (a lane pair of its own, differentiated; no values) and
+        // velocity (differentiated, its values not asked for: a lane group of
+        // its own or shared with the heat, as the kernel lays them out) and
         // the heat, as present.
         let mut fields: [&[f64]; 7] = [
             &s.node_ul,
@@ -886,9 +887,8 @@ impl Simulation {
         let mut bad = pieces
             .into_par_iter()
             .enumerate()
-            .map_init(
-                PieceIncrements::default,
-                |inc, (c, ([u, v, e], [ul, vl], grad))| {
+            .map(|(c, ([u, v, e], [ul, vl], grad))| {
+                with_increments(|inc| {
                     let start = c * G2P_PIECE;
                     let r = start..start + u.len();
                     let pos = (&x[r.clone()], &y[r]);
@@ -950,8 +950,8 @@ impl Simulation {
                         }
                     }
                     first_bad
-                },
-            )
+                })
+            })
             .flatten()
             .min();
         if bad.is_some() && floor > 0.0 {
@@ -1059,6 +1059,23 @@ fn pieces_of(v: &mut [f64], count: usize) -> Vec<&mut [f64]> {
     } else {
         v.chunks_mut(G2P_PIECE).collect()
     }
+}
+
+thread_local! {
+    /// This thread's increments of the grid → particle step, kept from step
+    /// to step (no allocation once they have grown).
+    static INCREMENTS: std::cell::RefCell<PieceIncrements> =
+        std::cell::RefCell::new(PieceIncrements::default());
+}
+
+/// Runs `f` with this thread's increments, or with fresh ones when a call
+/// further up this thread's stack holds them (a piece run while this
+/// thread waited inside a user kernel's parallel gather).
+fn with_increments<R>(f: impl FnOnce(&mut PieceIncrements) -> R) -> R {
+    INCREMENTS.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut inc) => f(&mut inc),
+        Err(_) => f(&mut PieceIncrements::default()),
+    })
 }
 
 /// One thread's increments of a piece of particles: node velocity change,

@@ -183,12 +183,14 @@ pub trait Transfers: Send + Sync + Debug {
 
 /// Transfers for any [`Spline1D`].
 ///
-/// The loops work on the fields interleaved point by point (`2·NP` values
-/// per grid point, two lanes at a time), so one stencil point of every field
-/// is one contiguous load, and the kernel weights are computed once per
-/// particle for all the fields of a pass. Each lane does exactly the
+/// The loops work on the fields interleaved point by point (up to
+/// [`BATCH`] fields per pass, padded to a whole number of lane groups), so
+/// one stencil point of every field is one contiguous load, and the kernel
+/// weights are computed once per particle for all the fields of a pass.
+/// The lane groups are four wide where the processor has AVX2 and a pass
+/// has more than two fields, two wide otherwise. Each lane does exactly the
 /// arithmetic of a one-field loop, in the same order, so the results do not
-/// depend on how many fields share a pass.
+/// depend on how many fields share a pass, nor on the width.
 #[derive(Debug)]
 pub struct SplineTransfers<S>(PhantomData<S>);
 
@@ -464,17 +466,31 @@ fn with_scratch<R>(f: impl FnOnce(&mut PreparedFields) -> R) -> R {
 pub struct PreparedFields {
     stagger: Option<Stagger>,
     fields: usize,
+    layout: Layout,
     /// The fields interleaved, [`BATCH`] per buffer ([`SplineTransfers`]).
     batches: Vec<Interleaved>,
     /// Plain copies (the trait's default implementation).
     copies: Vec<Vec<f64>>,
 }
 
+/// What a [`PreparedFields`] holds.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+enum Layout {
+    /// Nothing prepared yet.
+    #[default]
+    None,
+    /// Interleaved batches ([`SplineTransfers::prepare`]).
+    Interleaved,
+    /// Plain copies ([`PreparedFields::keep_copies`]).
+    Copies,
+}
+
 /// One batch of interleaved fields.
 #[derive(Debug, Default)]
 struct Interleaved {
     buf: Vec<f64>,
-    /// Values in use, from the first cache line of `buf`.
+    /// Values in use, `buf[at..at + len]` (`at` the first cache line).
+    at: usize,
     len: usize,
     /// Fields, lanes per group, groups.
     nq: usize,
@@ -485,7 +501,8 @@ struct Interleaved {
 impl PreparedFields {
     /// The lattice of the prepared fields (panics before any preparation).
     pub fn stagger(&self) -> Stagger {
-        self.stagger.expect("fields prepared by Transfers::prepare")
+        self.stagger
+            .expect("gathering prepared fields needs Transfers::prepare first")
     }
 
     /// How many fields are prepared.
@@ -498,11 +515,13 @@ impl PreparedFields {
         self.fields == 0
     }
 
-    /// Keeps plain copies of `fields` (for a kernel without an interleaved
-    /// layout of its own; see [`PreparedFields::copies`]).
+    /// Keeps plain copies of `fields`: what [`Transfers::prepare`] does by
+    /// default, for a kernel with only the required methods (see
+    /// [`PreparedFields::copies`]).
     pub fn keep_copies(&mut self, stagger: Stagger, fields: &[&[f64]]) {
         self.stagger = Some(stagger);
         self.fields = fields.len();
+        self.layout = Layout::Copies;
         self.batches.clear();
         self.copies.resize_with(fields.len(), Vec::new);
         for (c, f) in self.copies.iter_mut().zip(fields) {
@@ -511,8 +530,17 @@ impl PreparedFields {
         }
     }
 
-    /// The copies kept by [`PreparedFields::keep_copies`].
+    /// The copies kept by [`PreparedFields::keep_copies`] (panics on
+    /// fields prepared otherwise: interleaved by [`SplineTransfers`], read by
+    /// a kernel that does not know that layout).
     pub fn copies(&self) -> Vec<&[f64]> {
+        match self.layout {
+            Layout::Copies => {}
+            Layout::None => panic!("gathering prepared fields needs Transfers::prepare first"),
+            Layout::Interleaved => panic!(
+                "fields interleaved by SplineTransfers::prepare are gathered by SplineTransfers::gather_prepared, not by a kernel with the default gather_prepared"
+            ),
+        }
         self.copies.iter().map(|c| c.as_slice()).collect()
     }
 }
@@ -525,15 +553,18 @@ const POINTS: usize = 4096;
 /// Returns the copy, which starts on a cache line.
 fn interleave<'a>(fields: &[&[f64]], l: usize, il: &'a mut Vec<f64>) -> &'a [f64] {
     let len = fields[0].len();
-    let il = cache_aligned(il, len * l);
+    // Every value is written below: no zeroing first.
+    let il = cache_aligned(il, len * l, false);
     il.par_chunks_mut(l * POINTS)
         .enumerate()
         .for_each(|(c, block)| {
             let base = c * POINTS;
             for (g, point) in block.chunks_exact_mut(l).enumerate() {
-                for (v, f) in point.iter_mut().zip(fields) {
+                let (used, rest) = point.split_at_mut(fields.len());
+                for (v, f) in used.iter_mut().zip(fields) {
                     *v = f[base + g];
                 }
+                rest.fill(0.0);
             }
         });
     il
@@ -544,15 +575,19 @@ fn interleave<'a>(fields: &[&[f64]], l: usize, il: &'a mut Vec<f64>) -> &'a [f64
 /// straddles two lines when the points hold a multiple of it.
 const LINE: usize = 8;
 
-/// `buf` grown to hold `len` zeros from a cache-line boundary; returns
-/// those. [`cache_aligned_part`] finds them again.
-fn cache_aligned(buf: &mut Vec<f64>, len: usize) -> &mut [f64] {
-    buf.clear();
-    buf.resize(
-        len.checked_add(LINE - 1)
-            .expect("a buffer that fits in memory"),
-        0.0,
-    );
+/// `buf` grown to hold `len` values from a cache-line boundary (zeros when
+/// `zero`, else whatever it held); returns those. [`cache_aligned_part`]
+/// finds them again while `buf` is not changed.
+fn cache_aligned(buf: &mut Vec<f64>, len: usize, zero: bool) -> &mut [f64] {
+    if zero {
+        buf.clear();
+    }
+    let need = len
+        .checked_add(LINE - 1)
+        .expect("a buffer that fits in memory");
+    if buf.len() < need {
+        buf.resize(need, 0.0);
+    }
     let at = line_offset(buf);
     &mut buf[at..at + len]
 }
@@ -870,7 +905,7 @@ impl<S: Spline1D> SplineTransfers<S> {
         let rows = jmax + S::SUPPORT - jmin;
         let len = rows.checked_mul(nxs).and_then(|r| r.checked_mul(l));
         // A slice, so that its address is not reloaded after every store.
-        let buf = cache_aligned(buf, len.expect("a deposit band that fits in memory"));
+        let buf = cache_aligned(buf, len.expect("a deposit band that fits in memory"), true);
         let mut st = Stencils::new();
         // The block's source values, interleaved (lanes past the
         // sources stay zero).
@@ -1070,9 +1105,14 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
     }
 
     fn prepare(&self, grid: &Grid, stagger: Stagger, fields: &[&[f64]], out: &mut PreparedFields) {
-        let _ = grid;
+        let len = grid.len(stagger);
+        assert!(
+            fields.iter().all(|f| f.len() == len),
+            "every field holds one value per {stagger:?} point of the grid"
+        );
         out.stagger = Some(stagger);
         out.fields = fields.len();
+        out.layout = Layout::Interleaved;
         out.copies.clear();
         let nb = fields.len().div_ceil(BATCH);
         out.batches.resize_with(nb, Interleaved::default);
@@ -1081,6 +1121,7 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             let w = if wide_lanes(nq) { 4 } else { 2 };
             let np = nq.div_ceil(w);
             batch.len = interleave(fields, w * np, &mut batch.buf).len();
+            batch.at = line_offset(&batch.buf);
             (batch.nq, batch.w, batch.np) = (nq, w, np);
         }
     }
@@ -1097,10 +1138,13 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
     ) {
         let n = pos.0.len();
         let (nv, ng) = (out.len(), out_x.len());
-        assert!(nv <= fields.len() && grad_from + ng <= fields.len());
+        assert!(
+            nv <= fields.len() && grad_from + ng <= fields.len(),
+            "outputs for prepared fields that exist"
+        );
         assert_eq!(ng, out_y.len(), "one y derivative per x derivative");
-        if fields.batches.is_empty() {
-            // Prepared by the trait's default (plain copies).
+        if fields.layout != Layout::Interleaved {
+            // Plain copies (prepared by the trait's default).
             let copies = fields.copies();
             let st = fields.stagger();
             return self.gather_with_gradient(grid, st, pos, &copies, out, grad_from, out_x, out_y);
@@ -1119,7 +1163,8 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                 continue;
             }
             let (w, np) = (batch.w, batch.np);
-            let il = cache_aligned_part(&batch.buf, batch.len);
+            debug_assert!(batch.nq <= BATCH && batch.np == batch.nq.div_ceil(w));
+            let il = &batch.buf[batch.at..batch.at + batch.len];
             // Every stencil point of a clamped base lies inside the grid, so
             // the unchecked loads of `gather_chunk` stay in `il`.
             let points = nxs.checked_mul(nys).and_then(|p| p.checked_mul(w * np));
@@ -1127,8 +1172,14 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                 points.is_some_and(|p| il.len() >= p) && nxs >= S::SUPPORT && nys >= S::SUPPORT,
                 "fields prepared on this grid"
             );
-            assert!(vals.iter().all(|o| o.is_empty() || o.len() >= n));
-            assert!(gx.iter().chain(gy.iter()).all(|o| o.len() >= n));
+            assert!(
+                vals.iter().all(|o| o.is_empty() || o.len() >= n),
+                "a value output (or an empty one) per particle"
+            );
+            assert!(
+                gx.iter().chain(gy.iter()).all(|o| o.len() >= n),
+                "a derivative output per particle"
+            );
             let g0 = g_lo.saturating_sub(lo);
             let mut out = Pieces {
                 len: n,
@@ -1452,6 +1503,56 @@ mod tests {
             self.0
                 .gather_gradient(grid, stagger, pos, fields, out_x, out_y)
         }
+    }
+
+    /// No fields is nothing to do, not an endless fallback.
+    #[test]
+    fn a_gather_of_no_fields_does_nothing() {
+        let grid = Grid::new(
+            Axis::new(4, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+            Axis::new(4, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+        );
+        let t = SplineTransfers::<Quadratic>::default();
+        let (x, y) = (vec![0.3; 5], vec![0.6; 5]);
+        t.gather_with_gradient(
+            &grid,
+            Stagger::Node,
+            (&x, &y),
+            &[],
+            &mut [],
+            0,
+            &mut [],
+            &mut [],
+        );
+        let mut prep = PreparedFields::default();
+        t.prepare(&grid, Stagger::Cell, &[], &mut prep);
+        assert!(prep.is_empty());
+        t.gather_prepared(&grid, &prep, (&x, &y), &mut [], 0, &mut [], &mut []);
+    }
+
+    /// Fields interleaved by one kernel and read by a kernel that only has
+    /// the default `gather_prepared` stop with a message, not wrong values.
+    #[test]
+    #[should_panic(expected = "fields interleaved by SplineTransfers::prepare")]
+    fn interleaved_fields_read_by_a_default_kernel_are_refused() {
+        let grid = Grid::new(
+            Axis::new(4, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+            Axis::new(4, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+        );
+        let f = grid.field(Stagger::Node);
+        let mut prep = PreparedFields::default();
+        SplineTransfers::<Quadratic>::default().prepare(&grid, Stagger::Node, &[&f], &mut prep);
+        let (x, y) = (vec![0.3; 5], vec![0.6; 5]);
+        let mut out = vec![0.0; 5];
+        Bare(SplineTransfers::default()).gather_prepared(
+            &grid,
+            &prep,
+            (&x, &y),
+            &mut [&mut out],
+            0,
+            &mut [],
+            &mut [],
+        );
     }
 
     /// Prepared fields gathered piece by piece give the bits of one whole
