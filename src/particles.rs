@@ -80,6 +80,27 @@ impl Particles {
         &mut self.extra[c.0]
     }
 
+    /// The positions, the velocity and energy columns mutably, and distinct
+    /// plugin columns mutably.
+    pub fn flow_and_columns_mut(&mut self, cols: &[Column]) -> FlowMut<'_> {
+        for (a, ca) in cols.iter().enumerate() {
+            assert!(
+                cols[a + 1..].iter().all(|cb| cb != ca),
+                "flow_and_columns_mut: columns must differ"
+            );
+        }
+        let mut refs: Vec<Option<&mut Vec<f64>>> = self.extra.iter_mut().map(Some).collect();
+        let out = cols
+            .iter()
+            .map(|c| refs[c.0].take().expect("column handle").as_mut_slice())
+            .collect();
+        FlowMut {
+            position: [&self.x, &self.y],
+            flow: [&mut self.u, &mut self.v, &mut self.e],
+            columns: out,
+        }
+    }
+
     /// Several distinct plugin columns mutably at once, plus read access to the fluid columns.
     pub fn split_columns_mut<const N: usize>(
         &mut self,
@@ -204,6 +225,17 @@ impl Particles {
             apply(c, order, scratch);
         }
     }
+}
+
+/// The columns a particle update changes ([`Particles::flow_and_columns_mut`]).
+#[derive(Debug)]
+pub struct FlowMut<'a> {
+    /// x, y.
+    pub position: [&'a [f64]; 2],
+    /// u, v, e.
+    pub flow: [&'a mut [f64]; 3],
+    /// The plugin columns asked for, in their order.
+    pub columns: Vec<&'a mut [f64]>,
 }
 
 /// Read-only view of the fluid columns.

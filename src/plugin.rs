@@ -179,6 +179,13 @@ pub trait VolumeRuntime: Send + Sync + Debug {
         ctx: &VolumeContext,
         particles: &mut Particles,
     ) -> Result<(), SimulationError>;
+    /// The update's per-piece form, if it has one (and asks for a velocity
+    /// gradient): the cycle then runs it on each piece of particles inside
+    /// its grid → particle pass, while the piece's gradient is in cache,
+    /// instead of calling [`update`](Self::update). The default is `None`.
+    fn pieces(&self) -> Option<&dyn VolumePieces> {
+        None
+    }
     /// Saves the update's own state beyond its particle columns (which the
     /// checkpoint holds with the particles); see
     /// [`GridSolverRuntime::save_state`]. The default saves nothing.
@@ -187,6 +194,37 @@ pub trait VolumeRuntime: Send + Sync + Debug {
     fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {
         Ok(())
     }
+}
+
+/// A volume update that runs piece by piece ([`VolumeRuntime::pieces`]).
+/// Its result must equal [`VolumeRuntime::update`]'s, bit for bit: each
+/// particle's update depends on that particle only.
+pub trait VolumePieces: Sync {
+    /// The plugin columns [`update_piece`](Self::update_piece) is handed, in
+    /// its order.
+    fn columns(&self) -> Vec<Column>;
+    /// Updates particles `first..first + n` over `dt`, given their velocity
+    /// gradient (∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y, each of `n` values) and the
+    /// pieces of [`columns`](Self::columns). Called on disjoint pieces from
+    /// several threads at once. Returns the first particle of the piece that
+    /// failed, with the value to report, if any.
+    fn update_piece(
+        &self,
+        dt: f64,
+        first: usize,
+        gradient: [&[f64]; 4],
+        columns: &mut [&mut [f64]],
+    ) -> Option<(usize, f64)>;
+    /// The error for a failure [`update_piece`](Self::update_piece)
+    /// reported at particle `k`.
+    fn failure(
+        &self,
+        step: u64,
+        time: f64,
+        particles: &Particles,
+        k: usize,
+        value: f64,
+    ) -> SimulationError;
 }
 
 // ---------------------------------------------------------------- magnetic strategy

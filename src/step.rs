@@ -23,6 +23,7 @@ use crate::transfer::{DepositWorkspace, PreparedFields, Source, Transfers};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 /// Seconds spent in each phase of the cycle.
@@ -677,8 +678,9 @@ impl Simulation {
             self.outflowed.boundary_work += self.solver.boundary_work(&self.grid, &self.state);
         }
         self.phases.grid_solve += t0.elapsed().as_secs_f64();
-        self.interpolate_to_particles()?; // 4
-        if let Some(vol) = self.volume.as_mut() {
+        self.interpolate_to_particles(dt)?; // 4 (and 5 for a volume update done in pieces)
+        let in_pieces = self.volume_in_pieces();
+        if let Some(vol) = self.volume.as_mut().filter(|_| !in_pieces) {
             let t0 = Instant::now();
             let ctx = VolumeContext {
                 grid: &self.grid,
@@ -741,7 +743,7 @@ impl Simulation {
     /// The node and cell fields are prepared once; then each piece of
     /// [`G2P_PIECE`] particles is gathered and updated while its increments
     /// are in cache (they never make a whole-particle array).
-    fn interpolate_to_particles(&mut self) -> Result<(), SimulationError> {
+    fn interpolate_to_particles(&mut self, dt: f64) -> Result<(), SimulationError> {
         let t0 = Instant::now();
         let n = self.particles.len();
         let sc = &mut self.scratch;
@@ -758,8 +760,18 @@ impl Simulation {
             .volume
             .as_ref()
             .and_then(|v| v.wants_velocity_gradient());
+        // A volume update with a per-piece form runs inside the pass below,
+        // with each piece's gradient; otherwise the gradient is kept for
+        // the whole update after the pass.
+        let volume_pieces = self
+            .volume
+            .as_deref()
+            .filter(|v| v.wants_velocity_gradient().is_some())
+            .and_then(|v| v.pieces());
+        let in_pieces = volume_pieces.is_some();
+        let volume_columns = volume_pieces.map(|v| v.columns()).unwrap_or_default();
         for g in &mut sc.grad {
-            g.resize(if want.is_some() { n } else { 0 }, 0.0);
+            g.resize(if want.is_some() && !in_pieces { n } else { 0 }, 0.0);
         }
         let ng = if want.is_some() { 2 } else { 0 };
         // Heat per unit mass owed to the particles, as one node field:
@@ -858,15 +870,25 @@ impl Simulation {
             (e > 0.0 && e >= floor) && e.is_finite() && u.is_finite() && v.is_finite()
         };
         // The pieces: the particles' velocity and energy, the node velocity
-        // the push needs, the velocity gradient the volume update needs.
+        // the push needs, the velocity gradient a whole volume update needs,
+        // the columns of a volume update done piece by piece.
         let count = n.div_ceil(G2P_PIECE);
-        let mut u = pieces_of(&mut p.u, count).into_iter();
-        let mut v = pieces_of(&mut p.v, count).into_iter();
-        let mut e = pieces_of(&mut p.e, count).into_iter();
+        let crate::particles::FlowMut {
+            position: [x, y],
+            flow: [pu, pv, pe],
+            columns: vcols,
+        } = p.flow_and_columns_mut(&volume_columns);
+        let mut u = pieces_of(pu, count).into_iter();
+        let mut v = pieces_of(pv, count).into_iter();
+        let mut e = pieces_of(pe, count).into_iter();
         let mut ul = pieces_of(&mut sc.ul, count).into_iter();
         let mut vl = pieces_of(&mut sc.vl, count).into_iter();
         let [gux, guy, gvx, gvy] = &mut sc.grad;
         let mut g = [gux, guy, gvx, gvy].map(|g| pieces_of(g, count).into_iter());
+        let mut vc: Vec<_> = vcols
+            .into_iter()
+            .map(|c| pieces_of(c, count).into_iter())
+            .collect();
         let pieces: Vec<_> = (0..count)
             .map(|_| {
                 fn next<'a>(i: &mut std::vec::IntoIter<&'a mut [f64]>) -> &'a mut [f64] {
@@ -877,35 +899,47 @@ impl Simulation {
                     [next(&mut u), next(&mut v), next(&mut e)],
                     [next(&mut ul), next(&mut vl)],
                     [next(ux), next(uy), next(vx), next(vy)],
+                    vc.iter_mut().map(next).collect::<Vec<_>>(),
                 )
             })
             .collect();
         let (node_fields, cell_fields) = (&sc.node_fields, &sc.cell_fields);
-        let (x, y) = (p.x.as_slice(), p.y.as_slice());
+        // CPU time in the piece loop, and in the volume update within it
+        // (to split the pass's wall time between the two phases).
+        let (cpu_all, cpu_volume) = (AtomicU64::new(0), AtomicU64::new(0));
         // The update and the health check in one pass: the first particle
-        // that fails, if any.
-        let mut bad = pieces
+        // that fails, if any (and the first the volume update failed).
+        let (mut bad, volume_bad) = pieces
             .into_par_iter()
             .enumerate()
-            .map(|(c, ([u, v, e], [ul, vl], grad))| {
+            .map(|(c, ([u, v, e], [ul, vl], grad, mut vcols))| {
                 with_increments(|inc| {
+                    let t_piece = Instant::now();
                     let start = c * G2P_PIECE;
                     let r = start..start + u.len();
                     let pos = (&x[r.clone()], &y[r]);
-                    inc.resize(u.len(), extra_heat);
+                    inc.resize(u.len(), extra_heat, in_pieces);
                     let PieceIncrements {
                         du,
                         dv,
                         de,
                         dq,
                         heat: heat_p,
+                        grad: local_grad,
                     } = inc;
                     {
                         let mut vals: [&mut [f64]; 7] = [ul, vl, du, dv, &mut [], &mut [], &mut []];
                         if extra_heat {
                             vals[heat_at] = heat_p;
                         }
-                        let [ux, uy, vx, vy] = grad;
+                        // The gradient into this piece's buffers for a volume
+                        // update done here, else into the whole arrays.
+                        let [ux, uy, vx, vy] = if in_pieces {
+                            let [a, b, c, d] = local_grad;
+                            [&mut a[..], b, c, d]
+                        } else {
+                            grad
+                        };
                         let (mut gx, mut gy) = ([ux, vx], [uy, vy]);
                         transfers.gather_prepared(
                             grid,
@@ -949,11 +983,30 @@ impl Simulation {
                             first_bad = Some(start + i);
                         }
                     }
-                    first_bad
+                    let mut volume_bad = None;
+                    if let Some(vp) = volume_pieces {
+                        let t_volume = Instant::now();
+                        let [a, b, c, d] = &*local_grad;
+                        volume_bad = vp.update_piece(dt, start, [a, b, c, d], &mut vcols);
+                        cpu_volume
+                            .fetch_add(t_volume.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                    }
+                    cpu_all.fetch_add(t_piece.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                    (first_bad, volume_bad)
                 })
             })
-            .flatten()
-            .min();
+            .reduce(
+                || (None, None),
+                |a, b| {
+                    // The first particle of each kind (None when none).
+                    let first = |p: Option<usize>, q: Option<usize>| p.into_iter().chain(q).min();
+                    let volume =
+                        a.1.into_iter()
+                            .chain(b.1)
+                            .min_by_key(|f: &(usize, f64)| f.0);
+                    (first(a.0, b.0), volume)
+                },
+            );
         if bad.is_some() && floor > 0.0 {
             // The scenario asked for an energy floor: raise every finite
             // particle below it (counted, with the energy added); anything
@@ -973,7 +1026,16 @@ impl Simulation {
                 }
             }
         }
-        self.phases.g2p += t0.elapsed().as_secs_f64();
+        // The pass's wall time, split between the phases by CPU time.
+        let wall = t0.elapsed().as_secs_f64();
+        let (all, volume) = (cpu_all.into_inner(), cpu_volume.into_inner());
+        let share = if all > 0 {
+            volume as f64 / all as f64
+        } else {
+            0.0
+        };
+        self.phases.g2p += wall * (1.0 - share);
+        self.phases.volume += wall * share;
         if let Some(k) = bad {
             let p = &self.particles;
             let (q, v) = if !p.e[k].is_finite() || p.e[k] <= 0.0 {
@@ -988,7 +1050,18 @@ impl Simulation {
                 "an explicit step too large for the flow, or a near-vacuum region: lower the CFL number, raise the artificial viscosity, or set floors.specific_energy",
             ));
         }
+        if let (Some((k, value)), Some(vp)) = (volume_bad, volume_pieces) {
+            return Err(vp.failure(self.step, self.time, &self.particles, k, value));
+        }
         Ok(())
+    }
+
+    /// Whether the volume update runs piece by piece inside the grid →
+    /// particle pass (it has a per-piece form and asks for a gradient).
+    fn volume_in_pieces(&self) -> bool {
+        self.volume
+            .as_deref()
+            .is_some_and(|v| v.wants_velocity_gradient().is_some() && v.pieces().is_some())
     }
 
     /// Step 7: `x_p += Δt u^L(x_p)`, then the particle boundaries.
@@ -1079,7 +1152,8 @@ fn with_increments<R>(f: impl FnOnce(&mut PieceIncrements) -> R) -> R {
 }
 
 /// One thread's increments of a piece of particles: node velocity change,
-/// cell work, viscous work, heat.
+/// cell work, viscous work, heat, and the velocity gradient of a volume
+/// update done piece by piece.
 #[derive(Debug, Default)]
 struct PieceIncrements {
     du: Vec<f64>,
@@ -1087,14 +1161,18 @@ struct PieceIncrements {
     de: Vec<f64>,
     dq: Vec<f64>,
     heat: Vec<f64>,
+    grad: [Vec<f64>; 4],
 }
 
 impl PieceIncrements {
-    fn resize(&mut self, len: usize, heat: bool) {
+    fn resize(&mut self, len: usize, heat: bool, grad: bool) {
         for a in [&mut self.du, &mut self.dv, &mut self.de, &mut self.dq] {
             a.resize(len, 0.0);
         }
         self.heat.resize(if heat { len } else { 0 }, 0.0);
+        for g in &mut self.grad {
+            g.resize(if grad { len } else { 0 }, 0.0);
+        }
     }
 }
 
@@ -1305,7 +1383,7 @@ mod tests {
                 let dt = sim.time_step(1.0).unwrap();
                 sim.solver.advance(&sim.grid, &mut sim.state, dt);
                 let before = sim.particles.clone();
-                sim.interpolate_to_particles().unwrap();
+                sim.interpolate_to_particles(dt).unwrap();
                 let (s, p, t) = (&sim.state, &sim.particles, sim.transfers.as_ref());
                 let n = p.len();
                 let pos = (p.x.as_slice(), p.y.as_slice());
@@ -1337,13 +1415,36 @@ mod tests {
                     &mut [ux, vx],
                     &mut [uy, vy],
                 );
-                for (k, name) in ["du/dx", "du/dy", "dv/dx", "dv/dy"].iter().enumerate() {
+                // The deformation gradient is updated piece by piece inside
+                // the pass: its columns equal the whole update's, given the
+                // plain gradient.
+                assert!(sim.volume_in_pieces() && sim.scratch.grad[0].is_empty());
+                let mut expect = before.clone();
+                let ctx = VolumeContext {
+                    grid: &sim.grid,
+                    transfers: t,
+                    state: s,
+                    dt,
+                    step: sim.step,
+                    time: sim.time,
+                    velocity_gradient: Some([&g[0], &g[1], &g[2], &g[3]]),
+                };
+                sim.volume
+                    .as_mut()
+                    .unwrap()
+                    .update(&ctx, &mut expect)
+                    .unwrap();
+                let p = &sim.particles;
+                let mut columns = 0;
+                for ((name, got), (_, want)) in p.columns().zip(expect.columns()) {
+                    let differs = bits(got).iter().zip(bits(want)).position(|(a, b)| *a != b);
                     assert_eq!(
-                        bits(&sim.scratch.grad[k]),
-                        bits(&g[k]),
-                        "{velocity}, heat {heat}: {name}"
+                        differs, None,
+                        "{velocity}, heat {heat}: column {name}, first particle that differs"
                     );
+                    columns += 1;
                 }
+                assert!(columns >= 7, "the deformation gradient's columns");
                 // The node and cell values, and the FLIP update done plainly.
                 let sc = &sim.scratch;
                 let mut v: Vec<Vec<f64>> = vec![vec![0.0; n]; 7];

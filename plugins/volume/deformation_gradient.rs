@@ -16,7 +16,7 @@
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Stagger;
 use crate::particles::{Column, Particles};
-use crate::plugin::{VolumeContext, VolumeRuntime, VolumeUpdate};
+use crate::plugin::{VolumeContext, VolumePieces, VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
 use nalgebra::Matrix2;
 use rayon::prelude::*;
@@ -140,50 +140,86 @@ impl VolumeRuntime for DeformationRuntime {
                 [a.as_slice(), b, c, d]
             }
         };
-        // Fixed chunks zipped, a plain loop inside: a per-particle zip of
-        // seven parallel iterators cost more than the update itself.
+        // Fixed chunks in parallel, each updated as a piece of the cycle's
+        // pass would be.
         const C: usize = 4096;
-        let bad = jxx
-            .par_chunks_mut(C)
-            .zip(jxy.par_chunks_mut(C))
-            .zip(jyx.par_chunks_mut(C).zip(jyy.par_chunks_mut(C)))
-            .zip(
-                jdet.par_chunks_mut(C)
-                    .zip(vol.par_chunks_mut(C).zip(v0.par_chunks(C))),
-            )
+        let n = jxx.len();
+        let mut chunks: Vec<Vec<&mut [f64]>> = (0..n.div_ceil(C)).map(|_| Vec::new()).collect();
+        for col in [jxx, jxy, jyx, jyy, jdet, vol, v0] {
+            for (chunk, piece) in chunks.iter_mut().zip(col.chunks_mut(C)) {
+                chunk.push(piece);
+            }
+        }
+        let bad = chunks
+            .into_par_iter()
             .enumerate()
-            .flat_map_iter(|(c, (((jxx, jxy), (jyx, jyy)), (jdet, (vol, v0))))| {
-                let mut first_bad = None;
-                for i in 0..jxx.len() {
-                    let k = c * C + i;
-                    let (jxx, jxy, jyx, jyy) = (&mut jxx[i], &mut jxy[i], &mut jyx[i], &mut jyy[i]);
-                    let (jdet, vol, v0) = (&mut jdet[i], &mut vol[i], &v0[i]);
-                    if let Some(b) = update_one(
-                        k,
-                        dt,
-                        [gxx[k], gxy[k], gyx[k], gyy[k]],
-                        [jxx, jxy, jyx, jyy],
-                        jdet,
-                        vol,
-                        *v0,
-                    ) {
-                        first_bad.get_or_insert(b);
-                    }
-                }
-                first_bad
+            .filter_map(|(c, mut columns)| {
+                let r = c * C..n.min((c + 1) * C);
+                let g = [&gxx[r.clone()], &gxy[r.clone()], &gyx[r.clone()], &gyy[r]];
+                self.update_piece(dt, c * C, g, &mut columns)
             })
             .min_by_key(|(k, _)| *k);
         if let Some((k, det)) = bad {
-            return Err(SimulationError {
-                step: ctx.step,
-                time: ctx.time,
-                place: format!("particle {k} at ({:.4}, {:.4})", particles.x[k], particles.y[k]),
-                quantity: "det J (deformation gradient)".into(),
-                value: det,
-                hint: "the particle was inverted by a step too large for the local compression: lower the CFL number".into(),
-            });
+            return Err(self.failure(ctx.step, ctx.time, particles, k, det));
         }
         Ok(())
+    }
+
+    fn pieces(&self) -> Option<&dyn VolumePieces> {
+        Some(self)
+    }
+}
+
+impl VolumePieces for DeformationRuntime {
+    fn columns(&self) -> Vec<Column> {
+        let [a, b, c, d] = self.j;
+        vec![a, b, c, d, self.det, self.vol, self.v0]
+    }
+
+    fn update_piece(
+        &self,
+        dt: f64,
+        first: usize,
+        [gxx, gxy, gyx, gyy]: [&[f64]; 4],
+        columns: &mut [&mut [f64]],
+    ) -> Option<(usize, f64)> {
+        let [jxx, jxy, jyx, jyy, jdet, vol, v0] = columns else {
+            panic!("the seven columns of DeformationRuntime::columns");
+        };
+        let mut first_bad = None;
+        for i in 0..jxx.len() {
+            let (jxx, jxy, jyx, jyy) = (&mut jxx[i], &mut jxy[i], &mut jyx[i], &mut jyy[i]);
+            if let Some(b) = update_one(
+                first + i,
+                dt,
+                [gxx[i], gxy[i], gyx[i], gyy[i]],
+                [jxx, jxy, jyx, jyy],
+                &mut jdet[i],
+                &mut vol[i],
+                v0[i],
+            ) {
+                first_bad.get_or_insert(b);
+            }
+        }
+        first_bad
+    }
+
+    fn failure(
+        &self,
+        step: u64,
+        time: f64,
+        particles: &Particles,
+        k: usize,
+        det: f64,
+    ) -> SimulationError {
+        SimulationError {
+            step,
+            time,
+            place: format!("particle {k} at ({:.4}, {:.4})", particles.x[k], particles.y[k]),
+            quantity: "det J (deformation gradient)".into(),
+            value: det,
+            hint: "the particle was inverted by a step too large for the local compression: lower the CFL number".into(),
+        }
     }
 }
 
