@@ -37,7 +37,9 @@ pub struct PhaseTimes {
     pub grid_solve: f64,
     /// Grid → particles.
     pub g2p: f64,
-    /// Volume update.
+    /// Volume update. For an update done piece by piece inside the grid →
+    /// particle pass, its share of that pass's wall time (by the summed
+    /// per-piece times).
     pub volume: f64,
     /// Particle push and boundaries.
     pub push: f64,
@@ -738,11 +740,15 @@ impl Simulation {
         self.phases.sort += t0.elapsed().as_secs_f64();
     }
 
-    /// Step 4: FLIP increments of velocity and energy, with the PIC blend.
+    /// Step 4: FLIP increments of velocity and energy, with the PIC blend,
+    /// and step 5 too for a volume update with a per-piece form.
     ///
     /// The node and cell fields are prepared once; then each piece of
     /// [`G2P_PIECE`] particles is gathered and updated while its increments
-    /// are in cache (they never make a whole-particle array).
+    /// are in cache (they never make a whole-particle array). A volume
+    /// update with [`VolumeRuntime::pieces`] updates the piece right after,
+    /// with the piece's velocity gradient; so when the FLIP check fails, the
+    /// volume columns have already been advanced (the error is the same).
     fn interpolate_to_particles(&mut self, dt: f64) -> Result<(), SimulationError> {
         let t0 = Instant::now();
         let n = self.particles.len();
@@ -904,7 +910,8 @@ impl Simulation {
             })
             .collect();
         let (node_fields, cell_fields) = (&sc.node_fields, &sc.cell_fields);
-        // CPU time in the piece loop, and in the volume update within it
+        // Time in the piece loop, and in the volume update within it, summed
+        // over the threads
         // (to split the pass's wall time between the two phases).
         let (cpu_all, cpu_volume) = (AtomicU64::new(0), AtomicU64::new(0));
         // The update and the health check in one pass: the first particle
@@ -1026,7 +1033,8 @@ impl Simulation {
                 }
             }
         }
-        // The pass's wall time, split between the phases by CPU time.
+        // The pass's wall time, split between the phases in proportion to
+        // the summed per-piece times (serial set-up included).
         let wall = t0.elapsed().as_secs_f64();
         let (all, volume) = (cpu_all.into_inner(), cpu_volume.into_inner());
         let share = if all > 0 {
@@ -1352,10 +1360,13 @@ mod tests {
         assert!(order.is_empty());
     }
 
-    /// The node gather gives the volume update the gradient of the velocity
-    /// it asked for, and the particles their node values, equal bit for bit
-    /// to separate plain gathers: both velocities, with and without the
-    /// heat field (the four field layouts of `interpolate_to_particles`).
+    /// The grid → particle pass gives, bit for bit as plain gathers and the
+    /// plain FLIP update would: the node velocity, the particles' velocity
+    /// and energy, and the volume update's columns (done in the pass's
+    /// pieces, and, for an update without a per-piece form, after the pass
+    /// from the whole gradient arrays, which are checked too). Both
+    /// velocities, with and without the heat field (the four field layouts
+    /// of `interpolate_to_particles`).
     #[test]
     fn the_node_gather_gives_the_volume_update_its_velocity_gradient() {
         use crate::scenario::Scenario;
@@ -1365,8 +1376,15 @@ mod tests {
         );
         let text = std::fs::read_to_string(path).unwrap();
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        for velocity in ["time_centred", "end_of_step"] {
-            for heat in [true, false] {
+        for (velocity, heat, whole) in [
+            ("time_centred", true, false),
+            ("time_centred", false, false),
+            ("end_of_step", true, false),
+            ("end_of_step", false, false),
+            ("time_centred", false, true),
+            ("end_of_step", true, true),
+        ] {
+            {
                 let sets = [
                     // 4096 particles: two pieces of the grid → particle step.
                     "grid.nx=32".to_string(),
@@ -1376,6 +1394,11 @@ mod tests {
                 ];
                 let loaded = Scenario::from_text(&text, "kh", &sets).unwrap();
                 let mut sim = Simulation::new(&loaded.scenario).unwrap();
+                if whole {
+                    // An update without a per-piece form.
+                    let v = sim.volume.take().unwrap();
+                    sim.volume = Some(Box::new(Whole(v)));
+                }
                 sim.step(1.0).unwrap(); // so that u^n and u^{n+1} differ
                                         // The first half of the next step, by hand.
                 sim.refresh_grid().unwrap();
@@ -1384,6 +1407,25 @@ mod tests {
                 sim.solver.advance(&sim.grid, &mut sim.state, dt);
                 let before = sim.particles.clone();
                 sim.interpolate_to_particles(dt).unwrap();
+                assert_eq!(sim.volume_in_pieces(), !whole);
+                if whole {
+                    // As the step does after the pass.
+                    let [a, b, c, d] = &sim.scratch.grad;
+                    let ctx = VolumeContext {
+                        grid: &sim.grid,
+                        transfers: sim.transfers.as_ref(),
+                        state: &sim.state,
+                        dt,
+                        step: sim.step,
+                        time: sim.time,
+                        velocity_gradient: Some([a, b, c, d]),
+                    };
+                    sim.volume
+                        .as_mut()
+                        .unwrap()
+                        .update(&ctx, &mut sim.particles)
+                        .unwrap();
+                }
                 let (s, p, t) = (&sim.state, &sim.particles, sim.transfers.as_ref());
                 let n = p.len();
                 let pos = (p.x.as_slice(), p.y.as_slice());
@@ -1415,10 +1457,19 @@ mod tests {
                     &mut [ux, vx],
                     &mut [uy, vy],
                 );
-                // The deformation gradient is updated piece by piece inside
-                // the pass: its columns equal the whole update's, given the
+                // The whole gradient arrays: filled for an update without a
+                // per-piece form, else not kept.
+                for (k, g) in g.iter().enumerate() {
+                    let want = if whole { bits(g) } else { Vec::new() };
+                    assert_eq!(
+                        bits(&sim.scratch.grad[k]),
+                        want,
+                        "{velocity}, heat {heat}: gradient {k}"
+                    );
+                }
+                // The deformation gradient's columns (updated in the pass's
+                // pieces, or after it) equal the whole update's given the
                 // plain gradient.
-                assert!(sim.volume_in_pieces() && sim.scratch.grad[0].is_empty());
                 let mut expect = before.clone();
                 let ctx = VolumeContext {
                     grid: &sim.grid,
@@ -1440,7 +1491,7 @@ mod tests {
                     let differs = bits(got).iter().zip(bits(want)).position(|(a, b)| *a != b);
                     assert_eq!(
                         differs, None,
-                        "{velocity}, heat {heat}: column {name}, first particle that differs"
+                        "{velocity}, heat {heat}, whole {whole}: column {name}, first particle that differs"
                     );
                     columns += 1;
                 }
@@ -1506,6 +1557,26 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    /// A volume update without a per-piece form (the default `pieces`).
+    #[derive(Debug)]
+    struct Whole(Box<dyn VolumeRuntime>);
+
+    impl VolumeRuntime for Whole {
+        fn volume_column(&self) -> crate::particles::Column {
+            self.0.volume_column()
+        }
+        fn wants_velocity_gradient(&self) -> Option<GradientVelocity> {
+            self.0.wants_velocity_gradient()
+        }
+        fn update(
+            &mut self,
+            ctx: &VolumeContext,
+            p: &mut Particles,
+        ) -> Result<(), SimulationError> {
+            self.0.update(ctx, p)
         }
     }
 
