@@ -80,8 +80,8 @@ impl Particles {
         &mut self.extra[c.0]
     }
 
-    /// The positions, the velocity and energy columns mutably, and distinct
-    /// plugin columns mutably.
+    /// The positions, velocity and energy columns, and distinct plugin
+    /// columns, all mutably.
     pub fn flow_and_columns_mut(&mut self, cols: &[Column]) -> FlowMut<'_> {
         for (a, ca) in cols.iter().enumerate() {
             assert!(
@@ -95,7 +95,7 @@ impl Particles {
             .map(|c| refs[c.0].take().expect("column handle").as_mut_slice())
             .collect();
         FlowMut {
-            position: [&self.x, &self.y],
+            position: [&mut self.x, &mut self.y],
             flow: [&mut self.u, &mut self.v, &mut self.e],
             columns: out,
         }
@@ -231,7 +231,7 @@ impl Particles {
 #[derive(Debug)]
 pub struct FlowMut<'a> {
     /// x, y.
-    pub position: [&'a [f64]; 2],
+    pub position: [&'a mut [f64]; 2],
     /// u, v, e.
     pub flow: [&'a mut [f64]; 3],
     /// The plugin columns asked for, in their order.

@@ -187,6 +187,9 @@ pub struct Simulation {
     pub magnetic_record: Option<MagneticRecord>,
     deposit_ws: DepositWorkspace,
     scratch: Scratch,
+    /// Whether the push may run inside the grid → particle pieces (false
+    /// only in tests that compare it with the push after the pass).
+    push_in_pass: bool,
 }
 
 /// `∇·B` and magnetic energy of every projected field of a run.
@@ -273,6 +276,7 @@ impl Simulation {
             magnetic,
             deposit_ws: DepositWorkspace::default(),
             scratch: Scratch::default(),
+            push_in_pass: true,
         };
         sim.refresh_grid().map_err(|e| {
             ScenarioError::invalid("magnetic", e.to_string(), "check the initial field")
@@ -680,7 +684,10 @@ impl Simulation {
             self.outflowed.boundary_work += self.solver.boundary_work(&self.grid, &self.state);
         }
         self.phases.grid_solve += t0.elapsed().as_secs_f64();
-        self.interpolate_to_particles(dt)?; // 4 (and 5 for a volume update done in pieces)
+        let push_in_pieces = self.push_in_pieces();
+        // 4 (and 5 for a volume update done in pieces, 7's moves when
+        // nothing between needs the old positions)
+        let pushed = self.interpolate_to_particles(dt, push_in_pieces)?;
         let in_pieces = self.volume_in_pieces();
         if let Some(vol) = self.volume.as_mut().filter(|_| !in_pieces) {
             let t0 = Instant::now();
@@ -714,7 +721,10 @@ impl Simulation {
                 })?; // 6
             self.phases.magnetic += t0.elapsed().as_secs_f64();
         }
-        self.push_particles(dt)?; // 7
+        match pushed {
+            Some((removed, non_finite)) => self.finish_push(removed, non_finite)?,
+            None => self.push_particles(dt)?, // 7
+        }
         self.time += dt;
         self.step += 1;
         if self.sort_every > 0 && self.step.is_multiple_of(self.sort_every) {
@@ -749,7 +759,11 @@ impl Simulation {
     /// update with [`VolumeRuntime::pieces`] updates the piece right after,
     /// with the piece's velocity gradient; so when the FLIP check fails, the
     /// volume columns have already been advanced (the error is the same).
-    fn interpolate_to_particles(&mut self, dt: f64) -> Result<(), SimulationError> {
+    fn interpolate_to_particles(
+        &mut self,
+        dt: f64,
+        push: bool,
+    ) -> Result<Option<(usize, bool)>, SimulationError> {
         let t0 = Instant::now();
         let n = self.particles.len();
         let sc = &mut self.scratch;
@@ -880,10 +894,15 @@ impl Simulation {
         // the columns of a volume update done piece by piece.
         let count = n.div_ceil(G2P_PIECE);
         let crate::particles::FlowMut {
-            position: [x, y],
+            position: [px, py],
             flow: [pu, pv, pe],
             columns: vcols,
         } = p.flow_and_columns_mut(&volume_columns);
+        sc.keep.clear();
+        sc.keep.resize(if push { n } else { 0 }, true);
+        let mut keep = pieces_of(&mut sc.keep, count).into_iter();
+        let mut x = pieces_of(px, count).into_iter();
+        let mut y = pieces_of(py, count).into_iter();
         let mut u = pieces_of(pu, count).into_iter();
         let mut v = pieces_of(pv, count).into_iter();
         let mut e = pieces_of(pe, count).into_iter();
@@ -897,11 +916,13 @@ impl Simulation {
             .collect();
         let pieces: Vec<_> = (0..count)
             .map(|_| {
-                fn next<'a>(i: &mut std::vec::IntoIter<&'a mut [f64]>) -> &'a mut [f64] {
+                fn next<'a, T>(i: &mut std::vec::IntoIter<&'a mut [T]>) -> &'a mut [T] {
                     i.next().expect("one piece per column")
                 }
                 let [ux, uy, vx, vy] = &mut g;
                 (
+                    [next(&mut x), next(&mut y)],
+                    next(&mut keep),
                     [next(&mut u), next(&mut v), next(&mut e)],
                     [next(&mut ul), next(&mut vl)],
                     [next(ux), next(uy), next(vx), next(vy)],
@@ -913,97 +934,109 @@ impl Simulation {
         // Time in the piece loop, and in the volume update within it, summed
         // over the threads
         // (to split the pass's wall time between the two phases).
-        let (cpu_all, cpu_volume) = (AtomicU64::new(0), AtomicU64::new(0));
+        let [cpu_all, cpu_volume, cpu_push] = [(); 3].map(|_| AtomicU64::new(0));
         // The update and the health check in one pass: the first particle
-        // that fails, if any (and the first the volume update failed).
-        let (mut bad, volume_bad) = pieces
+        // that fails, if any (and the first the volume update failed), and
+        // what the push found.
+        let (mut bad, volume_bad, pushed) = pieces
             .into_par_iter()
             .enumerate()
-            .map(|(c, ([u, v, e], [ul, vl], grad, mut vcols))| {
-                with_increments(|inc| {
-                    let t_piece = Instant::now();
-                    let start = c * G2P_PIECE;
-                    let r = start..start + u.len();
-                    let pos = (&x[r.clone()], &y[r]);
-                    inc.resize(u.len(), extra_heat, in_pieces);
-                    let PieceIncrements {
-                        du,
-                        dv,
-                        de,
-                        dq,
-                        heat: heat_p,
-                        grad: local_grad,
-                    } = inc;
-                    {
-                        let mut vals: [&mut [f64]; 7] = [ul, vl, du, dv, &mut [], &mut [], &mut []];
-                        if extra_heat {
-                            vals[heat_at] = heat_p;
+            .map(
+                |(c, ([x, y], keep, [u, v, e], [ul, vl], grad, mut vcols))| {
+                    with_increments(|inc| {
+                        let t_piece = Instant::now();
+                        let start = c * G2P_PIECE;
+                        let pos = (&*x, &*y);
+                        inc.resize(u.len(), extra_heat, in_pieces);
+                        let PieceIncrements {
+                            du,
+                            dv,
+                            de,
+                            dq,
+                            heat: heat_p,
+                            grad: local_grad,
+                        } = inc;
+                        {
+                            let mut vals: [&mut [f64]; 7] =
+                                [ul, vl, du, dv, &mut [], &mut [], &mut []];
+                            if extra_heat {
+                                vals[heat_at] = heat_p;
+                            }
+                            // The gradient into this piece's buffers for a volume
+                            // update done here, else into the whole arrays.
+                            let [ux, uy, vx, vy] = if in_pieces {
+                                let [a, b, c, d] = local_grad;
+                                [&mut a[..], b, c, d]
+                            } else {
+                                grad
+                            };
+                            let (mut gx, mut gy) = ([ux, vx], [uy, vy]);
+                            transfers.gather_prepared(
+                                grid,
+                                node_fields,
+                                pos,
+                                &mut vals[..nf],
+                                grad_from,
+                                &mut gx[..ng],
+                                &mut gy[..ng],
+                            );
                         }
-                        // The gradient into this piece's buffers for a volume
-                        // update done here, else into the whole arrays.
-                        let [ux, uy, vx, vy] = if in_pieces {
-                            let [a, b, c, d] = local_grad;
-                            [&mut a[..], b, c, d]
-                        } else {
-                            grad
-                        };
-                        let (mut gx, mut gy) = ([ux, vx], [uy, vy]);
                         transfers.gather_prepared(
                             grid,
-                            node_fields,
+                            cell_fields,
                             pos,
-                            &mut vals[..nf],
-                            grad_from,
-                            &mut gx[..ng],
-                            &mut gy[..ng],
+                            &mut [de, dq],
+                            0,
+                            &mut [],
+                            &mut [],
                         );
-                    }
-                    transfers.gather_prepared(
-                        grid,
-                        cell_fields,
-                        pos,
-                        &mut [de, dq],
-                        0,
-                        &mut [],
-                        &mut [],
-                    );
-                    let mut first_bad = None;
-                    for (i, ((u, v), e)) in
-                        u.iter_mut().zip(v.iter_mut()).zip(e.iter_mut()).enumerate()
-                    {
-                        let (u0, v0) = (*u, *v);
-                        *u = (1.0 - a) * (u0 + du[i]) + a * ul[i];
-                        *v = (1.0 - a) * (v0 + dv[i]) + a * vl[i];
-                        let mut gain = if adiabatic { de[i] * *e } else { de[i] } + dq[i];
-                        if extra_heat {
-                            gain += heat_p[i];
+                        let mut first_bad = None;
+                        for (i, ((u, v), e)) in
+                            u.iter_mut().zip(v.iter_mut()).zip(e.iter_mut()).enumerate()
+                        {
+                            let (u0, v0) = (*u, *v);
+                            *u = (1.0 - a) * (u0 + du[i]) + a * ul[i];
+                            *v = (1.0 - a) * (v0 + dv[i]) + a * vl[i];
+                            let mut gain = if adiabatic { de[i] * *e } else { de[i] } + dq[i];
+                            if extra_heat {
+                                gain += heat_p[i];
+                            }
+                            if heat {
+                                // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu
+                                // minus the particle's own, never negative for pure FLIP
+                                // (Jensen), summing to the grid's exactly.
+                                let own_gain = 0.5 * (*u * *u + *v * *v - u0 * u0 - v0 * v0);
+                                gain += u0 * du[i] + v0 * dv[i] - own_gain;
+                            }
+                            *e += gain;
+                            if !healthy(*e, *u, *v) && first_bad.is_none() {
+                                first_bad = Some(start + i);
+                            }
                         }
-                        if heat {
-                            // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu
-                            // minus the particle's own, never negative for pure FLIP
-                            // (Jensen), summing to the grid's exactly.
-                            let own_gain = 0.5 * (*u * *u + *v * *v - u0 * u0 - v0 * v0);
-                            gain += u0 * du[i] + v0 * dv[i] - own_gain;
+                        let mut volume_bad = None;
+                        if let Some(vp) = volume_pieces {
+                            let t_volume = Instant::now();
+                            let [a, b, c, d] = &*local_grad;
+                            volume_bad = vp.update_piece(dt, start, [a, b, c, d], &mut vcols);
+                            cpu_volume
+                                .fetch_add(t_volume.elapsed().as_nanos() as u64, Ordering::Relaxed);
                         }
-                        *e += gain;
-                        if !healthy(*e, *u, *v) && first_bad.is_none() {
-                            first_bad = Some(start + i);
+                        // The push, unless the piece failed (the step stops, and
+                        // the error names the particle where it was).
+                        let mut pushed = (0, false);
+                        if push && first_bad.is_none() && volume_bad.is_none() {
+                            let t_push = Instant::now();
+                            pushed = push_piece(dt, grid, [x, y], [u, v], [ul, vl], keep);
+                            cpu_push
+                                .fetch_add(t_push.elapsed().as_nanos() as u64, Ordering::Relaxed);
                         }
-                    }
-                    let mut volume_bad = None;
-                    if let Some(vp) = volume_pieces {
-                        let t_volume = Instant::now();
-                        let [a, b, c, d] = &*local_grad;
-                        volume_bad = vp.update_piece(dt, start, [a, b, c, d], &mut vcols);
-                        cpu_volume
-                            .fetch_add(t_volume.elapsed().as_nanos() as u64, Ordering::Relaxed);
-                    }
-                    cpu_all.fetch_add(t_piece.elapsed().as_nanos() as u64, Ordering::Relaxed);
-                    (first_bad, volume_bad)
-                })
-            })
+                        cpu_all.fetch_add(t_piece.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                        (first_bad, volume_bad, pushed)
+                    })
+                },
+            )
             .reduce(
-                || (None, None),
+                || (None, None, (0, false)),
                 |a, b| {
                     // The first particle of each kind (None when none).
                     let first = |p: Option<usize>, q: Option<usize>| p.into_iter().chain(q).min();
@@ -1011,7 +1044,8 @@ impl Simulation {
                         a.1.into_iter()
                             .chain(b.1)
                             .min_by_key(|f: &(usize, f64)| f.0);
-                    (first(a.0, b.0), volume)
+                    let pushed = (a.2 .0 + b.2 .0, a.2 .1 || b.2 .1);
+                    (first(a.0, b.0), volume, pushed)
                 },
             );
         if bad.is_some() && floor > 0.0 {
@@ -1036,14 +1070,12 @@ impl Simulation {
         // The pass's wall time, split between the phases in proportion to
         // the summed per-piece times (serial set-up included).
         let wall = t0.elapsed().as_secs_f64();
-        let (all, volume) = (cpu_all.into_inner(), cpu_volume.into_inner());
-        let share = if all > 0 {
-            volume as f64 / all as f64
-        } else {
-            0.0
-        };
-        self.phases.g2p += wall * (1.0 - share);
-        self.phases.volume += wall * share;
+        let [all, volume, push_time] =
+            [cpu_all, cpu_volume, cpu_push].map(|t| t.into_inner() as f64);
+        let share = |t: f64| if all > 0.0 { t / all } else { 0.0 };
+        self.phases.g2p += wall * (1.0 - share(volume) - share(push_time));
+        self.phases.volume += wall * share(volume);
+        self.phases.push += wall * share(push_time);
         if let Some(k) = bad {
             let p = &self.particles;
             let (q, v) = if !p.e[k].is_finite() || p.e[k] <= 0.0 {
@@ -1061,7 +1093,18 @@ impl Simulation {
         if let (Some((k, value)), Some(vp)) = (volume_bad, volume_pieces) {
             return Err(vp.failure(self.step, self.time, &self.particles, k, value));
         }
-        Ok(())
+        Ok(push.then_some(pushed))
+    }
+
+    /// Whether the push runs in the grid → particle pieces: nothing between
+    /// them needs the old positions (no magnetic advance, a volume update
+    /// done in the pieces or none), and no energy floor may repair a
+    /// particle after its piece.
+    fn push_in_pieces(&self) -> bool {
+        self.push_in_pass
+            && self.magnetic.is_none()
+            && self.floors.and_then(|f| f.specific_energy).is_none()
+            && (self.volume.is_none() || self.volume_in_pieces())
     }
 
     /// Whether the volume update runs piece by piece inside the grid →
@@ -1077,30 +1120,33 @@ impl Simulation {
         let t0 = Instant::now();
         let p = &mut self.particles;
         let sc = &mut self.scratch;
-        let n = p.len();
-        let (ax, ay) = (&self.grid.x, &self.grid.y);
         sc.keep.clear();
-        sc.keep.resize(n, true);
-        // Particles removed, and whether any position is not finite.
-        let (removed, non_finite): (usize, bool) =
-            p.x.par_iter_mut()
-                .zip(p.y.par_iter_mut())
-                .zip(p.u.par_iter_mut().zip(p.v.par_iter_mut()))
-                .zip(sc.keep.par_iter_mut())
-                .enumerate()
-                .map(|(k, (((x, y), (u, v)), keep))| {
-                    let (nx, keep_x) =
-                        apply_boundary(*x + dt * sc.ul[k], u, ax.lo, ax.hi(), ax.lower, ax.upper);
-                    let (ny, keep_y) =
-                        apply_boundary(*y + dt * sc.vl[k], v, ay.lo, ay.hi(), ay.lower, ay.upper);
-                    *x = nx;
-                    *y = ny;
-                    *keep = keep_x && keep_y;
-                    (usize::from(!*keep), !(nx.is_finite() && ny.is_finite()))
-                })
-                .reduce(|| (0, false), |a, b| (a.0 + b.0, a.1 || b.1));
+        sc.keep.resize(p.len(), true);
+        let grid = &self.grid;
+        let (x, y, u, v) = (&mut p.x, &mut p.y, &mut p.u, &mut p.v);
+        let (removed, non_finite) = x
+            .par_chunks_mut(G2P_PIECE)
+            .zip(y.par_chunks_mut(G2P_PIECE))
+            .zip(u.par_chunks_mut(G2P_PIECE).zip(v.par_chunks_mut(G2P_PIECE)))
+            .zip(sc.ul.par_chunks(G2P_PIECE).zip(sc.vl.par_chunks(G2P_PIECE)))
+            .zip(sc.keep.par_chunks_mut(G2P_PIECE))
+            .map(|((((x, y), (u, v)), (ul, vl)), keep)| {
+                push_piece(dt, grid, [x, y], [u, v], [ul, vl], keep)
+            })
+            .reduce(|| (0, false), |a, b| (a.0 + b.0, a.1 || b.1));
+        self.phases.push += t0.elapsed().as_secs_f64();
+        self.finish_push(removed, non_finite)
+    }
+
+    /// The rest of step 7 after the moves: the particles that left (counted
+    /// in `keep`) are accounted for and removed, and a position that is not
+    /// finite stops the step.
+    fn finish_push(&mut self, removed: usize, non_finite: bool) -> Result<(), SimulationError> {
+        let t0 = Instant::now();
+        let p = &mut self.particles;
+        let sc = &self.scratch;
         if removed > 0 {
-            for k in 0..n {
+            for k in 0..p.len() {
                 if !sc.keep[k] {
                     let (m, u, v) = (p.m[k], p.u[k], p.v[k]);
                     self.outflowed.mass += m;
@@ -1127,6 +1173,45 @@ impl Simulation {
     }
 }
 
+/// Moves one piece of particles by `dt` with their node velocity and
+/// applies the boundaries (`keep` false for those that leave): returns how
+/// many leave and whether any position is not finite.
+fn push_piece(
+    dt: f64,
+    grid: &Grid,
+    [x, y]: [&mut [f64]; 2],
+    [u, v]: [&mut [f64]; 2],
+    [ul, vl]: [&[f64]; 2],
+    keep: &mut [bool],
+) -> (usize, bool) {
+    let (ax, ay) = (&grid.x, &grid.y);
+    let (mut removed, mut non_finite) = (0, false);
+    for i in 0..x.len() {
+        let (nx, keep_x) = apply_boundary(
+            x[i] + dt * ul[i],
+            &mut u[i],
+            ax.lo,
+            ax.hi(),
+            ax.lower,
+            ax.upper,
+        );
+        let (ny, keep_y) = apply_boundary(
+            y[i] + dt * vl[i],
+            &mut v[i],
+            ay.lo,
+            ay.hi(),
+            ay.lower,
+            ay.upper,
+        );
+        x[i] = nx;
+        y[i] = ny;
+        keep[i] = keep_x && keep_y;
+        removed += usize::from(!keep[i]);
+        non_finite |= !(nx.is_finite() && ny.is_finite());
+    }
+    (removed, non_finite)
+}
+
 /// Particles per piece of the grid → particle step: small enough that a
 /// piece's increments stay in cache, large enough to share two threads'
 /// work evenly.
@@ -1134,7 +1219,7 @@ const G2P_PIECE: usize = 2048;
 
 /// `v` in `count` pieces of [`G2P_PIECE`] (empty pieces when `v` is empty:
 /// a column not asked for).
-fn pieces_of(v: &mut [f64], count: usize) -> Vec<&mut [f64]> {
+fn pieces_of<T>(v: &mut [T], count: usize) -> Vec<&mut [T]> {
     if v.is_empty() {
         (0..count).map(|_| &mut [][..]).collect()
     } else {
@@ -1406,7 +1491,7 @@ mod tests {
                 let dt = sim.time_step(1.0).unwrap();
                 sim.solver.advance(&sim.grid, &mut sim.state, dt);
                 let before = sim.particles.clone();
-                sim.interpolate_to_particles(dt).unwrap();
+                sim.interpolate_to_particles(dt, false).unwrap();
                 assert_eq!(sim.volume_in_pieces(), !whole);
                 if whole {
                     // As the step does after the pass.
@@ -1578,6 +1663,61 @@ mod tests {
         ) -> Result<(), SimulationError> {
             self.0.update(ctx, p)
         }
+    }
+
+    /// The push inside the grid → particle pieces gives the bits of the
+    /// push after the pass, with particles leaving through an outflow side
+    /// and several pieces.
+    #[test]
+    fn the_push_in_the_pieces_equals_the_push_after_them() {
+        use crate::scenario::Scenario;
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/sod.json");
+        let text = std::fs::read_to_string(path).unwrap();
+        // The gas streams out through the right side: 4096 particles, two
+        // pieces.
+        let sets = [
+            "problem.left.u=3.0".to_string(),
+            "problem.right.u=3.0".to_string(),
+        ];
+        let loaded = Scenario::from_text(&text, "sod", &sets).unwrap();
+        let mut fused = Simulation::new(&loaded.scenario).unwrap();
+        let mut after = Simulation::new(&loaded.scenario).unwrap();
+        after.push_in_pass = false;
+        assert!(fused.push_in_pieces() && !after.push_in_pieces());
+        assert!(fused.particles.len() > G2P_PIECE);
+        for _ in 0..40 {
+            fused.step(1.0).unwrap();
+            after.step(1.0).unwrap();
+        }
+        assert!(fused.outflowed.mass > 0.0, "particles left");
+        assert_eq!(fused.particles.len(), after.particles.len());
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (a, b) = (&fused.particles, &after.particles);
+        for (name, (x, y)) in ["x", "y", "u", "v", "m", "e"].iter().zip([
+            (&a.x, &b.x),
+            (&a.y, &b.y),
+            (&a.u, &b.u),
+            (&a.v, &b.v),
+            (&a.m, &b.m),
+            (&a.e, &b.e),
+        ]) {
+            assert_eq!(bits(x), bits(y), "column {name}");
+        }
+        for ((name, x), (_, y)) in a.columns().zip(b.columns()) {
+            assert_eq!(bits(x), bits(y), "column {name}");
+        }
+        let o = |s: &Simulation| {
+            let o = s.outflowed;
+            [
+                o.mass,
+                o.momentum_x,
+                o.momentum_y,
+                o.energy,
+                o.boundary_work,
+            ]
+            .map(f64::to_bits)
+        };
+        assert_eq!(o(&fused), o(&after), "outflow totals");
     }
 
     #[test]
