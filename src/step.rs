@@ -8,6 +8,11 @@
 //! 5. volume update;
 //! 6. magnetic advance;
 //! 7. particle push with the grid velocity, and particle boundaries.
+//!
+//! Steps 4, 5 (for a volume update with a per-piece form) and 7's moves (when
+//! no magnetic advance or energy floor comes between) run together on each
+//! piece of particles, while the piece is in cache; the results are the
+//! same bits as the steps one after the other.
 
 use crate::checkpoint::{StateError, StateSection};
 use crate::error::{ScenarioError, SimulationError};
@@ -41,7 +46,9 @@ pub struct PhaseTimes {
     /// particle pass, its share of that pass's wall time (by the summed
     /// per-piece times).
     pub volume: f64,
-    /// Particle push and boundaries.
+    /// Particle push and boundaries. When the push runs inside the grid →
+    /// particle pass, its share of that pass's wall time (as for `volume`)
+    /// plus the removals after it.
     pub push: f64,
     /// Reordering the particles by cell (`particles.sort_every`).
     pub sort: f64,
@@ -750,15 +757,23 @@ impl Simulation {
         self.phases.sort += t0.elapsed().as_secs_f64();
     }
 
-    /// Step 4: FLIP increments of velocity and energy, with the PIC blend,
-    /// and step 5 too for a volume update with a per-piece form.
+    /// Step 4: FLIP increments of velocity and energy, with the PIC blend;
+    /// step 5 too for a volume update with a per-piece form, and step 7's
+    /// moves when `push` (see [`Self::push_in_pieces`]).
     ///
     /// The node and cell fields are prepared once; then each piece of
     /// [`G2P_PIECE`] particles is gathered and updated while its increments
     /// are in cache (they never make a whole-particle array). A volume
     /// update with [`VolumeRuntime::pieces`] updates the piece right after,
-    /// with the piece's velocity gradient; so when the FLIP check fails, the
-    /// volume columns have already been advanced (the error is the same).
+    /// with the piece's velocity gradient, and with `push` the piece is then
+    /// moved. Returns, with `push`, how many particles leave and whether a
+    /// position is not finite, for [`Self::finish_push`].
+    ///
+    /// On an error the state is a partial step, as before but further on:
+    /// the volume columns of every piece have been advanced, and with `push`
+    /// every piece without a failed particle has moved (the error itself,
+    /// and the failed particle's position in it, are those of the steps one
+    /// after the other).
     fn interpolate_to_particles(
         &mut self,
         dt: f64,

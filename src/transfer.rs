@@ -184,7 +184,7 @@ pub trait Transfers: Send + Sync + Debug {
 /// Transfers for any [`Spline1D`].
 ///
 /// The loops work on the fields interleaved point by point (up to
-/// [`BATCH`] fields per pass, padded to a whole number of lane groups), so
+/// eight fields per pass, padded to a whole number of lane groups), so
 /// one stencil point of every field is one contiguous load, and the kernel
 /// weights are computed once per particle for all the fields of a pass.
 /// The lane groups are four wide where the processor has AVX2 and a pass
