@@ -20,11 +20,13 @@ use crate::grid::{Boundary, Grid, Stagger};
 use crate::particles::Particles;
 use crate::plugin::{
     BuildContext, GradientVelocity, GridSolverRuntime, MagneticContext, MagneticRuntime,
-    Observation, ProblemRuntime, VolumeContext, VolumeRuntime,
+    Observation, ProblemRuntime, VolumeContext, VolumePieces, VolumeRuntime,
 };
 use crate::scenario::{EnergyShare, Scenario};
 use crate::state::{derive_primitives, FloorCounts, Floors, GridState};
-use crate::transfer::{DepositWorkspace, PreparedFields, Source, Transfers};
+use crate::transfer::{
+    pieces_of, with_reusable, DepositWorkspace, PreparedFields, Source, Transfers,
+};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -798,11 +800,7 @@ impl Simulation {
         // A volume update with a per-piece form runs inside the pass below,
         // with each piece's gradient; otherwise the gradient is kept for
         // the whole update after the pass.
-        let volume_pieces = self
-            .volume
-            .as_deref()
-            .filter(|v| v.wants_velocity_gradient().is_some())
-            .and_then(|v| v.pieces());
+        let volume_pieces = volume_pieces(&self.volume);
         let in_pieces = volume_pieces.is_some();
         let volume_columns = volume_pieces.map(|v| v.columns()).unwrap_or_default();
         for g in &mut sc.grad {
@@ -915,19 +913,19 @@ impl Simulation {
         } = p.flow_and_columns_mut(&volume_columns);
         sc.keep.clear();
         sc.keep.resize(if push { n } else { 0 }, true);
-        let mut keep = pieces_of(&mut sc.keep, count).into_iter();
-        let mut x = pieces_of(px, count).into_iter();
-        let mut y = pieces_of(py, count).into_iter();
-        let mut u = pieces_of(pu, count).into_iter();
-        let mut v = pieces_of(pv, count).into_iter();
-        let mut e = pieces_of(pe, count).into_iter();
-        let mut ul = pieces_of(&mut sc.ul, count).into_iter();
-        let mut vl = pieces_of(&mut sc.vl, count).into_iter();
+        let mut keep = pieces_of(&mut sc.keep, G2P_PIECE, count).into_iter();
+        let mut x = pieces_of(px, G2P_PIECE, count).into_iter();
+        let mut y = pieces_of(py, G2P_PIECE, count).into_iter();
+        let mut u = pieces_of(pu, G2P_PIECE, count).into_iter();
+        let mut v = pieces_of(pv, G2P_PIECE, count).into_iter();
+        let mut e = pieces_of(pe, G2P_PIECE, count).into_iter();
+        let mut ul = pieces_of(&mut sc.ul, G2P_PIECE, count).into_iter();
+        let mut vl = pieces_of(&mut sc.vl, G2P_PIECE, count).into_iter();
         let [gux, guy, gvx, gvy] = &mut sc.grad;
-        let mut g = [gux, guy, gvx, gvy].map(|g| pieces_of(g, count).into_iter());
+        let mut g = [gux, guy, gvx, gvy].map(|g| pieces_of(g, G2P_PIECE, count).into_iter());
         let mut vc: Vec<_> = vcols
             .into_iter()
-            .map(|c| pieces_of(c, count).into_iter())
+            .map(|c| pieces_of(c, G2P_PIECE, count).into_iter())
             .collect();
         let pieces: Vec<_> = (0..count)
             .map(|_| {
@@ -946,9 +944,9 @@ impl Simulation {
             })
             .collect();
         let (node_fields, cell_fields) = (&sc.node_fields, &sc.cell_fields);
-        // Time in the piece loop, and in the volume update within it, summed
-        // over the threads
-        // (to split the pass's wall time between the two phases).
+        // Time in the piece loop, and in the volume update and the push
+        // within it, summed over the threads (to split the pass's wall time
+        // between the phases).
         let [cpu_all, cpu_volume, cpu_push] = [(); 3].map(|_| AtomicU64::new(0));
         // The update and the health check in one pass: the first particle
         // that fails, if any (and the first the volume update failed), and
@@ -958,7 +956,10 @@ impl Simulation {
             .enumerate()
             .map(
                 |(c, ([x, y], keep, [u, v, e], [ul, vl], grad, mut vcols))| {
-                    with_increments(|inc| {
+                    // (Fresh ones when this thread is already inside a
+                    // piece: one run while it waited inside a user kernel's
+                    // parallel gather.)
+                    with_reusable(&INCREMENTS, |inc| {
                         let t_piece = Instant::now();
                         let start = c * G2P_PIECE;
                         let pos = (&*x, &*y);
@@ -1125,9 +1126,7 @@ impl Simulation {
     /// Whether the volume update runs piece by piece inside the grid →
     /// particle pass (it has a per-piece form and asks for a gradient).
     fn volume_in_pieces(&self) -> bool {
-        self.volume
-            .as_deref()
-            .is_some_and(|v| v.wants_velocity_gradient().is_some() && v.pieces().is_some())
+        volume_pieces(&self.volume).is_some()
     }
 
     /// Step 7: `x_p += Δt u^L(x_p)`, then the particle boundaries.
@@ -1232,16 +1231,6 @@ fn push_piece(
 /// work evenly.
 const G2P_PIECE: usize = 2048;
 
-/// `v` in `count` pieces of [`G2P_PIECE`] (empty pieces when `v` is empty:
-/// a column not asked for).
-fn pieces_of<T>(v: &mut [T], count: usize) -> Vec<&mut [T]> {
-    if v.is_empty() {
-        (0..count).map(|_| &mut [][..]).collect()
-    } else {
-        v.chunks_mut(G2P_PIECE).collect()
-    }
-}
-
 thread_local! {
     /// This thread's increments of the grid → particle step, kept from step
     /// to step (no allocation once they have grown).
@@ -1249,14 +1238,13 @@ thread_local! {
         std::cell::RefCell::new(PieceIncrements::default());
 }
 
-/// Runs `f` with this thread's increments, or with fresh ones when a call
-/// further up this thread's stack holds them (a piece run while this
-/// thread waited inside a user kernel's parallel gather).
-fn with_increments<R>(f: impl FnOnce(&mut PieceIncrements) -> R) -> R {
-    INCREMENTS.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut inc) => f(&mut inc),
-        Err(_) => f(&mut PieceIncrements::default()),
-    })
+/// The per-piece form of a volume update that has one and asks for a
+/// velocity gradient (the one [`Simulation::volume_in_pieces`] runs).
+fn volume_pieces(volume: &Option<Box<dyn VolumeRuntime>>) -> Option<&dyn VolumePieces> {
+    volume
+        .as_deref()
+        .filter(|v| v.wants_velocity_gradient().is_some())
+        .and_then(|v| v.pieces())
 }
 
 /// One thread's increments of a piece of particles: node velocity change,

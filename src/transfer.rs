@@ -448,13 +448,16 @@ thread_local! {
     static PREPARED: std::cell::RefCell<PreparedFields> = std::cell::RefCell::new(PreparedFields::default());
 }
 
-/// Runs `f` with this thread's prepared-fields scratch, or with a fresh one
-/// when a call further up this thread's stack holds it (a gather run inside
-/// a rayon task that this thread stole while waiting in another gather).
-fn with_scratch<R>(f: impl FnOnce(&mut PreparedFields) -> R) -> R {
-    PREPARED.with(|cell| match cell.try_borrow_mut() {
+/// Runs `f` with this thread's value of `key`, kept from call to call, or
+/// with a fresh one when a call further up this thread's stack holds it (a
+/// rayon task that this thread stole while waiting inside another).
+pub(crate) fn with_reusable<T: Default, R>(
+    key: &'static std::thread::LocalKey<std::cell::RefCell<T>>,
+    f: impl FnOnce(&mut T) -> R,
+) -> R {
+    key.with(|cell| match cell.try_borrow_mut() {
         Ok(mut v) => f(&mut v),
-        Err(_) => f(&mut PreparedFields::default()),
+        Err(_) => f(&mut T::default()),
     })
 }
 
@@ -609,15 +612,25 @@ fn chunked<'a>(outs: &'a mut [&mut [f64]], n: usize) -> Vec<Vec<&'a mut [f64]>> 
     let nchunks = n.div_ceil(GATHER_CHUNK);
     let mut per_chunk: Vec<Vec<&mut [f64]>> = (0..nchunks).map(|_| Vec::new()).collect();
     for o in outs.iter_mut() {
-        if o.is_empty() {
-            per_chunk.iter_mut().for_each(|c| c.push(&mut []));
-            continue;
-        }
-        for (c, piece) in o[..n].chunks_mut(GATHER_CHUNK).enumerate() {
-            per_chunk[c].push(piece);
+        let o: &mut [f64] = if o.is_empty() { o } else { &mut o[..n] };
+        for (c, piece) in per_chunk
+            .iter_mut()
+            .zip(pieces_of(o, GATHER_CHUNK, nchunks))
+        {
+            c.push(piece);
         }
     }
     per_chunk
+}
+
+/// `v` in `count` pieces of `size` (the last shorter), or `count` empty
+/// pieces when `v` is empty (an output or column not asked for).
+pub(crate) fn pieces_of<T>(v: &mut [T], size: usize, count: usize) -> Vec<&mut [T]> {
+    if v.is_empty() {
+        (0..count).map(|_| &mut [][..]).collect()
+    } else {
+        v.chunks_mut(size).collect()
+    }
 }
 
 /// The outputs of one batch for a piece of the particles: values of the
@@ -773,11 +786,10 @@ impl<S: Spline1D> SplineTransfers<S> {
         let mut yb = [0.0; BLOCK * BATCH];
         for block in (0..out.len).step_by(BLOCK) {
             let bl = BLOCK.min(out.len - block);
-            let start = block;
             if GP > 0 {
-                st.fill::<S, true>(grid, stagger, pos, start, bl, dims, (0, nys - S::SUPPORT));
+                st.fill::<S, true>(grid, stagger, pos, block, bl, dims, (0, nys - S::SUPPORT));
             } else {
-                st.fill::<S, false>(grid, stagger, pos, start, bl, dims, (0, nys - S::SUPPORT));
+                st.fill::<S, false>(grid, stagger, pos, block, bl, dims, (0, nys - S::SUPPORT));
             }
             for k in 0..bl {
                 let (i0, j0) = (st.i0[k], st.j0[k]);
@@ -1088,7 +1100,7 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
         if n == 0 {
             return;
         }
-        with_scratch(|prep| {
+        with_reusable(&PREPARED, |prep| {
             self.prepare(grid, stagger, fields, prep);
             // Pieces of the particles in parallel.
             let (v, x, y) = (chunked(out, n), chunked(out_x, n), chunked(out_y, n));
