@@ -9,6 +9,7 @@
 //! or mirror images for walls and outflow), and [`Grid::fill`] writes the ghost
 //! layers from the interior before a stencil reads them.
 
+use crate::transfer::KernelLanes;
 use serde::{Deserialize, Serialize};
 
 /// Ghost layers on each side of every field (enough for the cubic B-spline).
@@ -158,12 +159,13 @@ impl Axis {
         }
     }
 
-    /// Grid coordinate (in storage units) of a position on the given lattice.
+    /// Grid coordinate (in storage units) of a position on the given
+    /// lattice: of one position (`f64`) or of several at once.
     #[inline(always)]
-    pub fn coord(&self, x: f64, stagger: Stagger) -> f64 {
-        let xi = (x - self.lo) / self.d + GHOST as f64;
+    pub fn coord<V: KernelLanes>(&self, x: V, stagger: Stagger) -> V {
+        let xi = (x - V::splat(self.lo)) / V::splat(self.d) + V::splat(GHOST as f64);
         match stagger {
-            Stagger::Cell => xi - 0.5,
+            Stagger::Cell => xi - V::splat(0.5),
             Stagger::Node => xi,
         }
     }

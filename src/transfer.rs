@@ -7,6 +7,12 @@
 //! A user kernel implements [`Spline1D`] and returns
 //! `Box::new(SplineTransfers::<MyKernel>::default())`.
 //!
+//! Stencils (bases and weights) are computed a block of particles at a
+//! time before any field is touched, four particles at once on a processor
+//! with AVX2 for a kernel that writes [`Spline1D::eval_lanes`] with the
+//! operators of [`KernelLanes`]; each lane rounds as the scalar code does,
+//! so every width gives the same bits.
+//!
 //! Determinism: deposits run over fixed chunks of [`CHUNK`] particles (a
 //! number that depends on the particle count only, never on the thread
 //! count); each chunk writes its own buffer covering the band of grid rows its
@@ -29,15 +35,68 @@ const GATHER_CHUNK: usize = 2048;
 pub trait Spline1D: Send + Sync + Debug + 'static {
     /// Number of grid points a particle touches per axis (at most 4).
     const SUPPORT: usize;
-    /// Base index, weights `W(xi - i)` and derivatives `dW/dxi` for the `SUPPORT` points.
-    /// Entries past `SUPPORT` are zero. The base index must never decrease
-    /// as `xi` grows (true of any kernel centred on `xi`): a deposit takes
-    /// its band of rows from the lowest and highest particle.
+    /// Base index, weights `W(xi - i)` and derivatives `dW/dxi` for the
+    /// `SUPPORT` points. Entries past `SUPPORT` are zero. Bases outside the
+    /// grid are clamped into it. The base index must never decrease as `xi`
+    /// grows (true of any kernel centred on `xi`): a deposit takes its band
+    /// of rows from the lowest and highest particle.
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]);
+
+    /// [`Self::eval`] of several grid coordinates at once (the lanes of a
+    /// vector register), the base index as a whole number held as a float.
+    /// The transfers call this one. By default it calls `eval` lane by
+    /// lane; a kernel written with the operators of [`KernelLanes`] (and
+    /// [`KernelLanes::floor_lanes`] for the floor) serves every width with
+    /// one formula and the same bits on each, and its `eval` can then be
+    /// `eval_lanes::<f64>`, as the B-splines do.
+    #[inline(always)]
+    fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
+        xi.per_lane(Self::eval)
+    }
 }
 
-/// `x.floor()` and its integer, without the library call, for kernels'
-/// [`Spline1D::eval`]. The floor is exact for every input (-0 gives +0).
+/// A scalar [`Spline1D::eval`].
+pub type ScalarEval = fn(f64) -> (isize, [f64; 4], [f64; 4]);
+
+/// Arithmetic on one value (`f64`) or on the lanes of a vector register at
+/// once: what a [`Spline1D`] and a grid coordinate need. Every operation
+/// rounds each lane exactly as the scalar `f64` operation does (no fused
+/// multiply-add), so a kernel gives the same bits on every width.
+pub trait KernelLanes:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    /// Every lane `v`.
+    fn splat(v: f64) -> Self;
+    /// The floor of every lane, exact for every value, -0 giving +0 (as
+    /// [`floor_split`]; no library call).
+    fn floor_lanes(self) -> Self;
+    /// A scalar [`Spline1D::eval`] applied to each lane.
+    fn per_lane(self, f: ScalarEval) -> (Self, [Self; 4], [Self; 4]);
+}
+
+impl KernelLanes for f64 {
+    #[inline(always)]
+    fn splat(v: f64) -> f64 {
+        v
+    }
+    #[inline(always)]
+    fn floor_lanes(self) -> f64 {
+        floor_split(self).1
+    }
+    #[inline(always)]
+    fn per_lane(self, f: ScalarEval) -> (f64, [f64; 4], [f64; 4]) {
+        let (b, w, dw) = f(self);
+        (b as f64, w, dw)
+    }
+}
+
+/// `x.floor()` and its integer, without the library call. The floor is
+/// exact for every input (-0 gives +0).
 /// The integer saturates at ±[`FLOOR_INDEX_LIMIT`] (NaN gives 0): far
 /// outside any grid, where bases are clamped anyway, and small enough that a
 /// kernel can subtract from it without overflow, on 32-bit targets too.
@@ -200,9 +259,13 @@ impl<S> Default for SplineTransfers<S> {
     }
 }
 
+/// The storage index of a kernel's base (a whole number as a float, see
+/// [`Spline1D::eval`]) clamped so that the stencil lies in `0..len`:
+/// negative and NaN bases give 0, large and infinite ones `len - support`
+/// (the cast saturates).
 #[inline(always)]
-fn clamp_base(b: isize, len: usize, support: usize) -> usize {
-    (b.max(0) as usize).min(len - support)
+fn clamp_base(b: f64, len: usize, support: usize) -> usize {
+    (b as usize).min(len - support)
 }
 
 /// Fields of one pass; more are done in several passes.
@@ -298,6 +361,49 @@ trait Lane: Copy {
     }
     fn add(self, o: Self) -> Self;
     fn mul(self, o: Self) -> Self;
+    /// The stencil bases of the lanes (whole numbers held as floats, see
+    /// [`Spline1D::eval_lanes`]) as storage indices: `self - lo` clamped
+    /// into `0..=hi` (NaN giving 0), written to `out[k..k + W]`. Equal to
+    /// [`clamp_base`] less `lo` where `lo` is itself a clamped base.
+    #[inline(always)]
+    fn bases(self, lo: f64, hi: f64, out: &mut [u32], k: usize) {
+        let mut b = [0.0; 4];
+        self.store(&mut b[..Self::W], 0);
+        for (o, b) in out[k..k + Self::W].iter_mut().zip(b) {
+            *o = (b - lo).max(0.0).min(hi) as u32;
+        }
+    }
+}
+
+/// One lane: the stencils of the loops for processors without AVX2.
+impl Lane for f64 {
+    const W: usize = 1;
+    #[inline(always)]
+    fn splat(v: f64) -> f64 {
+        v
+    }
+    #[inline(always)]
+    fn zero() -> f64 {
+        0.0
+    }
+    #[inline(always)]
+    unsafe fn load_unchecked(s: &[f64], i: usize) -> f64 {
+        // SAFETY: the caller keeps `i` inside `s`.
+        unsafe { *s.get_unchecked(i) }
+    }
+    #[inline(always)]
+    unsafe fn store_unchecked(self, s: &mut [f64], i: usize) {
+        // SAFETY: the caller keeps `i` inside `s`.
+        unsafe { *s.get_unchecked_mut(i) = self }
+    }
+    #[inline(always)]
+    fn add(self, o: f64) -> f64 {
+        self + o
+    }
+    #[inline(always)]
+    fn mul(self, o: f64) -> f64 {
+        self * o
+    }
 }
 
 /// Two lanes: SSE2 on x86_64 (part of every x86_64 processor), a plain
@@ -311,11 +417,13 @@ type Pair = std::arch::x86_64::__m128d;
 type Pair = [f64; 2];
 
 /// `Lane` for an x86_64 vector type from its intrinsics; `$why` says why
-/// its instruction set is there wherever a value of the type exists.
+/// its instruction set is there wherever a value of the type exists. Any
+/// tokens after the intrinsics' names join the impl.
 #[cfg(target_arch = "x86_64")]
 macro_rules! x86_lane {
-    ($t:ident, $w:expr, $why:literal, $set1:ident, $zero:ident, $load:ident, $store:ident, $add:ident, $mul:ident) => {
+    ($t:ident, $w:expr, $why:literal, $set1:ident, $zero:ident, $load:ident, $store:ident, $add:ident, $mul:ident $(, $($more:tt)*)?) => {
         impl Lane for $t {
+            $($($more)*)?
             const W: usize = $w;
             #[inline(always)]
             fn splat(v: f64) -> $t {
@@ -416,31 +524,122 @@ x86_lane!(
     _mm256_loadu_pd,
     _mm256_storeu_pd,
     _mm256_add_pd,
-    _mm256_mul_pd
+    _mm256_mul_pd,
+    #[inline(always)]
+    fn bases(self, lo: f64, hi: f64, out: &mut [u32], k: usize) {
+        assert!(k + 4 <= out.len());
+        // SAFETY: F4 exists only where AVX2 was found; `k..k + 4` is in
+        // `out` (checked above). `max(v, 0)` gives its second operand, 0,
+        // where `v` is NaN; the clamped values convert exactly.
+        unsafe {
+            use std::arch::x86_64::*;
+            let v = _mm256_sub_pd(self.0, _mm256_set1_pd(lo));
+            let v = _mm256_min_pd(_mm256_max_pd(v, _mm256_setzero_pd()), _mm256_set1_pd(hi));
+            let i = _mm256_cvttpd_epi32(v);
+            _mm_storeu_si128(out.as_mut_ptr().add(k).cast::<__m128i>(), i);
+        }
+    }
 );
+
+/// The operators of [`KernelLanes`] for [`F4`], sound for the reason given
+/// there.
+#[cfg(target_arch = "x86_64")]
+macro_rules! f4_op {
+    ($tr:ident, $f:ident, $op:ident) => {
+        impl std::ops::$tr for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $f(self, o: F4) -> F4 {
+                // SAFETY: F4 exists only where AVX2 was found.
+                F4(unsafe { std::arch::x86_64::$op(self.0, o.0) })
+            }
+        }
+    };
+}
+#[cfg(target_arch = "x86_64")]
+f4_op!(Add, add, _mm256_add_pd);
+#[cfg(target_arch = "x86_64")]
+f4_op!(Sub, sub, _mm256_sub_pd);
+#[cfg(target_arch = "x86_64")]
+f4_op!(Mul, mul, _mm256_mul_pd);
+#[cfg(target_arch = "x86_64")]
+f4_op!(Div, div, _mm256_div_pd);
+
+#[cfg(target_arch = "x86_64")]
+impl std::ops::Neg for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn neg(self) -> F4 {
+        // SAFETY: F4 exists only where AVX2 was found. Flipping the sign
+        // bit is what scalar negation does, zeros and NaN included.
+        F4(unsafe {
+            use std::arch::x86_64::*;
+            _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0))
+        })
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl KernelLanes for F4 {
+    #[inline(always)]
+    fn splat(v: f64) -> F4 {
+        <F4 as Lane>::splat(v)
+    }
+    #[inline(always)]
+    fn floor_lanes(self) -> F4 {
+        // SAFETY: F4 exists only where AVX2 was found. Adding +0 turns a
+        // -0 floor into +0 and leaves every other value as it is.
+        F4(unsafe {
+            use std::arch::x86_64::*;
+            _mm256_add_pd(_mm256_floor_pd(self.0), _mm256_setzero_pd())
+        })
+    }
+    #[inline(always)]
+    fn per_lane(self, f: ScalarEval) -> (F4, [F4; 4], [F4; 4]) {
+        let mut x = [0.0; 4];
+        self.store(&mut x, 0);
+        let (mut b, mut w, mut dw) = ([0.0; 4], [[0.0; 4]; 4], [[0.0; 4]; 4]);
+        for (m, &x) in x.iter().enumerate() {
+            let (bm, wm, dwm) = f(x);
+            b[m] = bm as f64;
+            for p in 0..4 {
+                (w[p][m], dw[p][m]) = (wm[p], dwm[p]);
+            }
+        }
+        let load = |v: &[f64; 4]| <F4 as Lane>::load(v, 0);
+        (load(&b), w.each_ref().map(load), dw.each_ref().map(load))
+    }
+}
 
 /// Set by the unit tests to run the two-lane loops on a processor with AVX.
 #[cfg(test)]
 static NARROW_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Whether a pass of `nq` fields runs four lanes at a time: more than two
-/// fields, and a processor with AVX2 (asked once; the answer is cached).
-/// The results are the same bits either way.
+/// Whether the processor has AVX2 (asked once; the answer is cached), so
+/// that the loops compiled for it may run: four-lane stencils always, four
+/// field lanes where [`wide_lanes`] says so. The results are the same bits
+/// either way.
 #[inline]
-fn wide_lanes(nq: usize) -> bool {
+fn avx2() -> bool {
     #[cfg(test)]
     if NARROW_ONLY.load(std::sync::atomic::Ordering::Relaxed) {
         return false;
     }
     #[cfg(target_arch = "x86_64")]
     {
-        nq > 2 && std::arch::is_x86_feature_detected!("avx2")
+        std::arch::is_x86_feature_detected!("avx2")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
-        let _ = nq;
         false
     }
+}
+
+/// Whether a pass of `nq` fields runs four field lanes at a time: more
+/// than two fields, and [`avx2`].
+#[inline]
+fn wide_lanes(nq: usize) -> bool {
+    nq > 2 && avx2()
 }
 
 thread_local! {
@@ -561,13 +760,18 @@ fn interleave<'a>(fields: &[&[f64]], l: usize, il: &'a mut Vec<f64>) -> &'a [f64
     il.par_chunks_mut(l * POINTS)
         .enumerate()
         .for_each(|(c, block)| {
-            let base = c * POINTS;
-            for (g, point) in block.chunks_exact_mut(l).enumerate() {
-                let (used, rest) = point.split_at_mut(fields.len());
-                for (v, f) in used.iter_mut().zip(fields) {
-                    *v = f[base + g];
+            let points = c * POINTS..c * POINTS + block.len() / l;
+            // Field by field: one strided copy each, then zeros in the
+            // lanes past the fields.
+            for (q, f) in fields.iter().enumerate() {
+                for (point, v) in block.chunks_exact_mut(l).zip(&f[points.clone()]) {
+                    point[q] = *v;
                 }
-                rest.fill(0.0);
+            }
+            for q in fields.len()..l {
+                for point in block.chunks_exact_mut(l) {
+                    point[q] = 0.0;
+                }
             }
         });
     il
@@ -659,14 +863,16 @@ fn take_front<'a, 'b>(o: &mut &'a mut [&'b mut [f64]], k: usize) -> &'a mut [&'b
 const BLOCK: usize = 64;
 
 /// The stencils of up to [`BLOCK`] particles: base storage index per axis,
-/// weights and derivatives.
+/// weights and derivatives, point by point (`wx[a][k]` is particle `k`'s
+/// weight of its point `a`), so that [`Self::fill`] stores a vector of
+/// particles at once.
 struct Stencils {
-    i0: [usize; BLOCK],
-    j0: [usize; BLOCK],
-    wx: [[f64; 4]; BLOCK],
-    wy: [[f64; 4]; BLOCK],
-    dwx: [[f64; 4]; BLOCK],
-    dwy: [[f64; 4]; BLOCK],
+    i0: [u32; BLOCK],
+    j0: [u32; BLOCK],
+    wx: [[f64; BLOCK]; 4],
+    wy: [[f64; BLOCK]; 4],
+    dwx: [[f64; BLOCK]; 4],
+    dwy: [[f64; BLOCK]; 4],
 }
 
 impl Stencils {
@@ -675,45 +881,60 @@ impl Stencils {
         Stencils {
             i0: [0; BLOCK],
             j0: [0; BLOCK],
-            wx: [[0.0; 4]; BLOCK],
-            wy: [[0.0; 4]; BLOCK],
-            dwx: [[0.0; 4]; BLOCK],
-            dwy: [[0.0; 4]; BLOCK],
+            wx: [[0.0; BLOCK]; 4],
+            wy: [[0.0; BLOCK]; 4],
+            dwx: [[0.0; BLOCK]; 4],
+            dwy: [[0.0; BLOCK]; 4],
         }
     }
 
     /// Fills the stencils of particles `start..start + len` (`len <= BLOCK`),
-    /// the derivatives only when `DERIV`; row bases relative to `jmin` and
-    /// at most `jspan`.
+    /// `V::W` particles at a time, the derivatives only when `DERIV`; row
+    /// bases relative to `jmin` and at most `jspan`.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn fill<S: Spline1D, const DERIV: bool>(
+    fn fill<S: Spline1D, V: Lane + KernelLanes, const DERIV: bool>(
         &mut self,
         grid: &Grid,
         stagger: Stagger,
         (x, y): (&[f64], &[f64]),
         start: usize,
         len: usize,
-        (nxs, nys): (usize, usize),
+        (nxs, _): (usize, usize),
         (jmin, jspan): (usize, usize),
     ) {
+        const { assert!(BLOCK.is_multiple_of(4)) };
         let (ax, ay) = (&grid.x, &grid.y);
+        let len = len.min(BLOCK);
         let (xs, ys) = (&x[start..start + len], &y[start..start + len]);
-        for k in 0..len.min(BLOCK) {
-            let (bx, wx, dwx) = S::eval(ax.coord(xs[k], stagger));
-            let (by, wy, dwy) = S::eval(ay.coord(ys[k], stagger));
-            self.i0[k] = clamp_base(bx, nxs, S::SUPPORT);
+        let w = V::W;
+        // `k` is a multiple of `w`, which divides BLOCK: every store below
+        // fits in the block's arrays.
+        for k in (0..len).step_by(w) {
+            let (px, py) = if k + w <= len {
+                (V::load(xs, k), V::load(ys, k))
+            } else {
+                // The block's last few particles; the lanes past them hold
+                // zeros, whose stencils are not read.
+                let (mut tx, mut ty) = ([0.0; 4], [0.0; 4]);
+                tx[..len - k].copy_from_slice(&xs[k..]);
+                ty[..len - k].copy_from_slice(&ys[k..]);
+                (V::load(&tx, 0), V::load(&ty, 0))
+            };
+            let (bx, wx, dwx) = S::eval_lanes(ax.coord(px, stagger));
+            let (by, wy, dwy) = S::eval_lanes(ay.coord(py, stagger));
+            for a in 0..S::SUPPORT {
+                wx[a].store(&mut self.wx[a], k);
+                wy[a].store(&mut self.wy[a], k);
+                if DERIV {
+                    dwx[a].store(&mut self.dwx[a], k);
+                    dwy[a].store(&mut self.dwy[a], k);
+                }
+            }
+            bx.bases(0.0, (nxs - S::SUPPORT) as f64, &mut self.i0, k);
             // Inside the band `jmin..=jmax` of a deposit (see there), or
             // clamped into it: either way inside its buffer.
-            self.j0[k] = clamp_base(by, nys, S::SUPPORT)
-                .saturating_sub(jmin)
-                .min(jspan);
-            self.wx[k] = wx;
-            self.wy[k] = wy;
-            if DERIV {
-                self.dwx[k] = dwx;
-                self.dwy[k] = dwy;
-            }
+            by.bases(jmin as f64, jspan as f64, &mut self.j0, k);
         }
     }
 }
@@ -722,13 +943,14 @@ impl Stencils {
 // counter; the compiler unrolls them.
 #[allow(clippy::needless_range_loop)]
 impl<S: Spline1D> SplineTransfers<S> {
-    /// [`Self::gather_chunk`] with four lanes, compiled for AVX.
+    /// [`Self::gather_chunk`] compiled for AVX2, with four-lane stencils
+    /// and field lanes `L`.
     ///
     /// # Safety
-    /// The processor has AVX2 ([`wide_lanes`]).
+    /// The processor has AVX2 ([`avx2`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn gather_chunk_avx<const NP: usize, const GP: usize>(
+    unsafe fn gather_chunk_avx<L: Lane, const NP: usize, const GP: usize>(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
@@ -736,34 +958,47 @@ impl<S: Spline1D> SplineTransfers<S> {
         gq: usize,
         out: &mut Pieces,
     ) {
-        Self::gather_chunk::<F4, NP, GP>(grid, stagger, pos, il, gq, out)
+        Self::gather_chunk::<L, F4, NP, GP>(grid, stagger, pos, il, gq, out)
     }
 
-    /// The chunk loops of a four-lane gather (to be called only after
-    /// [`wide_lanes`]).
-    #[cfg(target_arch = "x86_64")]
-    fn wide_gather_chunks<const NP: usize>() -> [GatherChunk; 3] {
+    /// The chunk loops of a gather of `NP` groups of `w` field lanes: the
+    /// values only, with the derivatives of one group, or of all. Four
+    /// field lanes (interleaved by [`Transfers::prepare`] only where
+    /// [`wide_lanes`] said so) and two on a processor with AVX2 run the
+    /// loops compiled for it; two elsewhere, the portable ones.
+    fn gather_chunks<const NP: usize>(w: usize) -> [GatherChunk; 3] {
+        #[cfg(target_arch = "x86_64")]
+        match (w, avx2()) {
+            (4, _) => {
+                return [
+                    Self::gather_chunk_avx::<F4, NP, 0>,
+                    Self::gather_chunk_avx::<F4, NP, 1>,
+                    Self::gather_chunk_avx::<F4, NP, NP>,
+                ]
+            }
+            (_, true) => {
+                return [
+                    Self::gather_chunk_avx::<F2, NP, 0>,
+                    Self::gather_chunk_avx::<F2, NP, 1>,
+                    Self::gather_chunk_avx::<F2, NP, NP>,
+                ]
+            }
+            _ => {}
+        }
+        debug_assert_eq!(w, 2);
         [
-            Self::gather_chunk_avx::<NP, 0>,
-            Self::gather_chunk_avx::<NP, 1>,
-            Self::gather_chunk_avx::<NP, NP>,
-        ]
-    }
-
-    /// The chunk loops of a two-lane gather.
-    fn narrow_gather_chunks<const NP: usize>() -> [GatherChunk; 3] {
-        [
-            Self::gather_chunk::<F2, NP, 0>,
-            Self::gather_chunk::<F2, NP, 1>,
-            Self::gather_chunk::<F2, NP, NP>,
+            Self::gather_chunk::<F2, f64, NP, 0>,
+            Self::gather_chunk::<F2, f64, NP, 1>,
+            Self::gather_chunk::<F2, f64, NP, NP>,
         ]
     }
 
     /// One batch of [`Transfers::gather_prepared`] for the particles at
     /// `pos`: values of every lane group, and derivatives of the `GP` groups
-    /// from group `gq` on. The caller has checked that `il` covers the grid.
+    /// from group `gq` on, with stencils `V::W` particles at a time. The
+    /// caller has checked that `il` covers the grid.
     #[inline(always)]
-    fn gather_chunk<L: Lane, const NP: usize, const GP: usize>(
+    fn gather_chunk<L: Lane, V: Lane + KernelLanes, const NP: usize, const GP: usize>(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
@@ -787,42 +1022,40 @@ impl<S: Spline1D> SplineTransfers<S> {
         for block in (0..out.len).step_by(BLOCK) {
             let bl = BLOCK.min(out.len - block);
             if GP > 0 {
-                st.fill::<S, true>(grid, stagger, pos, block, bl, dims, (0, nys - S::SUPPORT));
+                st.fill::<S, V, true>(grid, stagger, pos, block, bl, dims, (0, nys - S::SUPPORT));
             } else {
-                st.fill::<S, false>(grid, stagger, pos, block, bl, dims, (0, nys - S::SUPPORT));
+                st.fill::<S, V, false>(grid, stagger, pos, block, bl, dims, (0, nys - S::SUPPORT));
             }
             for k in 0..bl {
-                let (i0, j0) = (st.i0[k], st.j0[k]);
-                let (wx, wy) = (&st.wx[k], &st.wy[k]);
-                let (dwx, dwy) = (&st.dwx[k], &st.dwy[k]);
+                let at0 = (st.j0[k] as usize * nxs + st.i0[k] as usize) * l;
                 // Values: Σ_b wy (Σ_a wx f); derivatives: Σ_b wy (Σ_a dwx f)
                 // and Σ_b dwy (Σ_a wx f).
                 let mut acc = [L::zero(); NP];
                 let mut sx = [L::zero(); GP];
                 let mut sy = [L::zero(); GP];
                 for b in 0..S::SUPPORT {
-                    let at = ((j0 + b) * nxs + i0) * l;
+                    let at = at0 + b * nxs * l;
                     let mut r = [L::zero(); NP];
                     let mut rx = [L::zero(); GP];
                     for a in 0..S::SUPPORT {
-                        let wa = L::splat(wx[a]);
+                        let wa = L::splat(st.wx[a][k]);
                         for q in 0..NP {
                             // SAFETY: in the grid (checked by the caller).
                             let f = unsafe { L::load_unchecked(il, at + a * l + w * q) };
                             r[q] = r[q].add(wa.mul(f));
                         }
-                        let dw = L::splat(dwx[a]);
+                        let dw = L::splat(st.dwx[a][k]);
                         for t in 0..GP {
                             // SAFETY: as above; gq + t < NP.
                             let f = unsafe { L::load_unchecked(il, at + a * l + w * (gq + t)) };
                             rx[t] = rx[t].add(dw.mul(f));
                         }
                     }
-                    let wb = L::splat(wy[b]);
+                    let wb = L::splat(st.wy[b][k]);
                     for q in 0..NP {
                         acc[q] = acc[q].add(wb.mul(r[q]));
                     }
-                    let dw = L::splat(dwy[b]);
+                    let dw = L::splat(st.dwy[b][k]);
                     for t in 0..GP {
                         sx[t] = sx[t].add(wb.mul(rx[t]));
                         sy[t] = sy[t].add(dw.mul(r[gq + t]));
@@ -879,15 +1112,16 @@ impl<S: Spline1D> SplineTransfers<S> {
             .zip(ws.bands[..nchunks].par_iter_mut())
             .enumerate()
             .for_each(|(c, (buf, band))| {
-                // SAFETY: the caller hands a four-lane loop only where
-                // `wide_lanes` found AVX2.
+                // SAFETY: the caller hands a loop compiled for AVX2 only
+                // where `avx2` found it.
                 unsafe { run(grid, stagger, pos, sources, c, buf, band) }
             });
     }
 
-    /// One chunk of [`Self::deposit_batch`], `L::W · NP` lanes per grid point.
+    /// One chunk of [`Self::deposit_batch`], `L::W · NP` lanes per grid
+    /// point, with stencils `V::W` particles at a time.
     #[inline(always)]
-    fn deposit_chunk<L: Lane, const NP: usize>(
+    fn deposit_chunk<L: Lane, V: Lane + KernelLanes, const NP: usize>(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
@@ -911,7 +1145,7 @@ impl<S: Spline1D> SplineTransfers<S> {
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
                 (lo.min(v), hi.max(v))
             });
-        let base = |v: f64| clamp_base(S::eval(ay.coord(v, stagger)).0, nys, S::SUPPORT);
+        let base = |v: f64| clamp_base(S::eval_lanes(ay.coord(v, stagger)).0, nys, S::SUPPORT);
         let jmin = base(ylo);
         let jmax = base(yhi).max(jmin);
         let rows = jmax + S::SUPPORT - jmin;
@@ -924,7 +1158,7 @@ impl<S: Spline1D> SplineTransfers<S> {
         let mut vals = [0.0; BLOCK * BATCH];
         for start in range.clone().step_by(BLOCK) {
             let bl = BLOCK.min(range.end - start);
-            st.fill::<S, false>(grid, stagger, pos, start, bl, dims, (jmin, jmax - jmin));
+            st.fill::<S, V, false>(grid, stagger, pos, start, bl, dims, (jmin, jmax - jmin));
             let block = start..start + bl;
             for (q, src) in sources.iter().enumerate() {
                 let v = &src.values[block.clone()];
@@ -942,15 +1176,14 @@ impl<S: Spline1D> SplineTransfers<S> {
                 }
             }
             for k in 0..bl {
-                let (i0, j0) = (st.i0[k], st.j0[k]);
-                let (wx, wy) = (&st.wx[k], &st.wy[k]);
+                let at0 = (st.j0[k] as usize * nxs + st.i0[k] as usize) * l;
                 let val: [L; NP] = std::array::from_fn(|q| L::load(&vals, k * l + L::W * q));
                 for b in 0..S::SUPPORT {
-                    let wyb = L::splat(wy[b]);
+                    let wyb = L::splat(st.wy[b][k]);
                     let wv: [L; NP] = std::array::from_fn(|q| wyb.mul(val[q]));
-                    let at = ((j0 + b) * nxs + i0) * l;
+                    let at = at0 + b * nxs * l;
                     for a in 0..S::SUPPORT {
-                        let w = L::splat(wx[a]);
+                        let w = L::splat(st.wx[a][k]);
                         for q in 0..NP {
                             let i = at + a * l + L::W * q;
                             // SAFETY: rows j0..j0 + SUPPORT and columns
@@ -967,13 +1200,14 @@ impl<S: Spline1D> SplineTransfers<S> {
         *band = (jmin, rows);
     }
 
-    /// [`Self::deposit_chunk`] with four lanes, compiled for AVX.
+    /// [`Self::deposit_chunk`] compiled for AVX2, with four-lane stencils
+    /// and field lanes `L`.
     ///
     /// # Safety
-    /// The processor has AVX2 ([`wide_lanes`]).
+    /// The processor has AVX2 ([`avx2`]).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn deposit_chunk_avx<const NP: usize>(
+    unsafe fn deposit_chunk_avx<L: Lane, const NP: usize>(
         grid: &Grid,
         stagger: Stagger,
         pos: (&[f64], &[f64]),
@@ -982,7 +1216,7 @@ impl<S: Spline1D> SplineTransfers<S> {
         buf: &mut Vec<f64>,
         band: &mut (usize, usize),
     ) {
-        Self::deposit_chunk::<F4, NP>(grid, stagger, pos, sources, c, buf, band)
+        Self::deposit_chunk::<L, F4, NP>(grid, stagger, pos, sources, c, buf, band)
     }
 }
 
@@ -1010,28 +1244,25 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
         assert_eq!(sources.len(), out.len(), "one output per deposit source");
         for (sources, out) in sources.chunks(BATCH).zip(out.chunks_mut(BATCH)) {
             let nq = sources.len();
-            let l = match wide_lanes(nq) {
+            // Four field lanes and four-lane stencils on a processor with
+            // AVX2 (two field lanes for two fields or one), two and one
+            // elsewhere.
+            let l = match (wide_lanes(nq), avx2()) {
                 #[cfg(target_arch = "x86_64")]
-                true => with_groups!(4, nq, NP, {
-                    Self::deposit_batch(
-                        grid,
-                        stagger,
-                        pos,
-                        sources,
-                        ws,
-                        Self::deposit_chunk_avx::<NP>,
-                    );
+                (true, _) => with_groups!(4, nq, NP, {
+                    let run = Self::deposit_chunk_avx::<F4, NP>;
+                    Self::deposit_batch(grid, stagger, pos, sources, ws, run);
                     4 * NP
                 }),
+                #[cfg(target_arch = "x86_64")]
+                (false, true) => with_groups!(2, nq, NP, {
+                    let run = Self::deposit_chunk_avx::<F2, NP>;
+                    Self::deposit_batch(grid, stagger, pos, sources, ws, run);
+                    2 * NP
+                }),
                 _ => with_groups!(2, nq, NP, {
-                    Self::deposit_batch(
-                        grid,
-                        stagger,
-                        pos,
-                        sources,
-                        ws,
-                        Self::deposit_chunk::<F2, NP>,
-                    );
+                    let run = Self::deposit_chunk::<F2, f64, NP>;
+                    Self::deposit_batch(grid, stagger, pos, sources, ws, run);
                     2 * NP
                 }),
             };
@@ -1201,15 +1432,15 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                 gy,
             };
             let run = match w {
-                #[cfg(target_arch = "x86_64")]
-                4 => with_groups!(4, batch.nq, NP, Self::wide_gather_chunks::<NP>()),
-                _ => with_groups!(2, batch.nq, NP, Self::narrow_gather_chunks::<NP>()),
+                4 => with_groups!(4, batch.nq, NP, Self::gather_chunks::<NP>(w)),
+                _ => with_groups!(2, batch.nq, NP, Self::gather_chunks::<NP>(w)),
             };
             // Derivatives for the lane groups that hold the gradient fields
             // only: none, one group (a velocity), or all.
             let (first, last) = (g0 / w, (g0 + k.max(1) - 1) / w);
-            // SAFETY: four-lane batches come from `prepare` only where
-            // `wide_lanes` found AVX2.
+            // SAFETY: `gather_chunks` hands loops compiled for AVX2 only
+            // where `avx2` found it (four-lane batches come from `prepare`
+            // only where `wide_lanes` did).
             unsafe {
                 match (k, last - first) {
                     (0, _) => run[0](grid, stagger, pos, il, 0, &mut out),
@@ -1236,8 +1467,8 @@ mod tests {
             let (nxs, nys) = self.0.dims(self.1);
             let (bx, wx, dwx) = S::eval(self.0.x.coord(x, self.1));
             let (by, wy, dwy) = S::eval(self.0.y.coord(y, self.1));
-            let i0 = clamp_base(bx, nxs, S::SUPPORT);
-            let j0 = clamp_base(by, nys, S::SUPPORT);
+            let i0 = clamp_base(bx as f64, nxs, S::SUPPORT);
+            let j0 = clamp_base(by as f64, nys, S::SUPPORT);
             (i0, j0, [wx, wy, dwx, dwy])
         }
         fn deposit(&self, x: &[f64], y: &[f64], vals: &[f64]) -> Vec<f64> {
@@ -1276,6 +1507,102 @@ mod tests {
                 sy += dwy[b] * r;
             }
             [v, sx * (1.0 / self.0.x.d), sy * (1.0 / self.0.y.d)]
+        }
+    }
+
+    /// The four-lane stencils equal the scalar ones bit for bit (bases,
+    /// weights, derivatives, through the grid coordinate of either lattice),
+    /// for every kernel, at integers, beside them, at -0, far outside the
+    /// grid, infinite and NaN; and their bases clamp alike.
+    #[test]
+    fn four_lane_stencils_equal_scalar_ones_bit_for_bit() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                return;
+            }
+            type Stencil = ([f64; 4], [[f64; 4]; 4], [[f64; 4]; 4], [f64; 4], [u32; 8]);
+            /// Base, weights and derivatives of four positions, lane by
+            /// lane, the floors of the positions themselves, and the
+            /// storage indices of the bases in the grid and in a band.
+            #[target_feature(enable = "avx2")]
+            unsafe fn lanes<S: Spline1D>(a: &Axis, st: Stagger, x: &[f64]) -> Stencil {
+                let x = <F4 as Lane>::load(x, 0);
+                let (b, w, dw) = S::eval_lanes(a.coord(x, st));
+                let mut out = ([0.0; 4], [[0.0; 4]; 4], [[0.0; 4]; 4], [0.0; 4], [0; 8]);
+                b.store(&mut out.0, 0);
+                x.floor_lanes().store(&mut out.3, 0);
+                b.bases(0.0, 13.0, &mut out.4, 0);
+                b.bases(2.0, 5.0, &mut out.4, 4);
+                for p in 0..4 {
+                    w[p].store(&mut out.1[p], 0);
+                    dw[p].store(&mut out.2[p], 0);
+                }
+                out
+            }
+            fn same(a: f64, b: f64) -> bool {
+                a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+            }
+            fn check<S: Spline1D>(xs: &[f64]) {
+                let a = Axis::new(12, -0.5, 0.5, Boundary::Wall, Boundary::Periodic);
+                for st in [Stagger::Cell, Stagger::Node] {
+                    for x in xs.chunks_exact(4) {
+                        // SAFETY: AVX2 was found above.
+                        let (b, w, dw, fl, idx) = unsafe { lanes::<S>(&a, st, x) };
+                        for m in 0..4 {
+                            let f = x[m].floor_lanes();
+                            assert!(same(fl[m], f), "floor of {}: {} against {f}", x[m], fl[m]);
+                            let (sb, sw, sdw) = S::eval_lanes(a.coord(x[m], st));
+                            let at = format!("{} at {} ({st:?})", std::any::type_name::<S>(), x[m]);
+                            assert!(same(b[m], sb), "{at}: base {} against {sb}", b[m]);
+                            // Clamped into a grid of 16 points and into the
+                            // band of rows 2..=7 of it, each width.
+                            let whole = clamp_base(sb, 16, 3);
+                            let band = whole.saturating_sub(2).min(5);
+                            let mut one = [0; 2];
+                            sb.bases(0.0, 13.0, &mut one, 0);
+                            sb.bases(2.0, 5.0, &mut one, 1);
+                            let got = [idx[m], idx[4 + m], one[0], one[1]].map(|i| i as usize);
+                            assert_eq!(got, [whole, band, whole, band], "{at}: indices");
+                            for p in 0..4 {
+                                assert!(same(w[p][m], sw[p]), "{at}: weight {p}");
+                                assert!(same(dw[p][m], sdw[p]), "{at}: derivative {p}");
+                            }
+                        }
+                    }
+                }
+            }
+            let h = 1.0 / 12.0;
+            let mut xs = vec![
+                0.0,
+                -0.0,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NAN,
+                1e300,
+                -1e300,
+                1e9,
+            ];
+            for k in -40..40 {
+                // Nodes, cell centres and the points beside them.
+                let v = -0.5 + k as f64 * 0.5 * h;
+                xs.extend([v, v.next_up(), v.next_down(), v + 1e-9 * h]);
+            }
+            xs.extend((0..203).map(|k| -0.7 + k as f64 * 0.0071));
+            xs.truncate(xs.len() / 4 * 4);
+            check::<crate::plugins::kernel::Linear>(&xs);
+            check::<crate::plugins::kernel::Quadratic>(&xs);
+            check::<crate::plugins::kernel::Cubic>(&xs);
+            // A kernel with a scalar `eval` only: the default lane by lane.
+            #[derive(Debug)]
+            struct LaneByLane;
+            impl Spline1D for LaneByLane {
+                const SUPPORT: usize = 4;
+                fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
+                    crate::plugins::kernel::Cubic::eval(xi)
+                }
+            }
+            check::<LaneByLane>(&xs);
         }
     }
 

@@ -4,7 +4,7 @@
 use crate::error::ScenarioError;
 use crate::plugin::Kernel;
 use crate::register_plugin;
-use crate::transfer::{floor_split, Spline1D, SplineTransfers, Transfers};
+use crate::transfer::{KernelLanes, Spline1D, SplineTransfers, Transfers};
 use serde::{Deserialize, Serialize};
 
 /// `{"type": "bspline", "order": 2}`.
@@ -54,9 +54,19 @@ impl Spline1D for Linear {
     const SUPPORT: usize = 2;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let (i, f) = floor_split(xi);
+        let (b, w, dw) = Self::eval_lanes(xi);
+        (b as isize, w, dw)
+    }
+    #[inline(always)]
+    fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
+        let f = xi.floor_lanes();
         let t = xi - f;
-        (i, [1.0 - t, t, 0.0, 0.0], [-1.0, 1.0, 0.0, 0.0])
+        let (zero, one) = (V::splat(0.0), V::splat(1.0));
+        (
+            f,
+            [one - t, t, zero, zero],
+            [V::splat(-1.0), one, zero, zero],
+        )
     }
 }
 
@@ -64,14 +74,21 @@ impl Spline1D for Quadratic {
     const SUPPORT: usize = 3;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let (i, c) = floor_split(xi + 0.5);
+        let (b, w, dw) = Self::eval_lanes(xi);
+        (b as isize, w, dw)
+    }
+    #[inline(always)]
+    fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
+        let half = V::splat(0.5);
+        let c = (xi + half).floor_lanes();
         let d = xi - c; // in [-1/2, 1/2)
-        let a = 0.5 - d;
-        let b = 0.5 + d;
+        let a = half - d;
+        let b = half + d;
+        let zero = V::splat(0.0);
         (
-            i - 1,
-            [0.5 * a * a, 0.75 - d * d, 0.5 * b * b, 0.0],
-            [-a, -2.0 * d, b, 0.0],
+            c - V::splat(1.0),
+            [half * a * a, V::splat(0.75) - d * d, half * b * b, zero],
+            [-a, V::splat(-2.0) * d, b, zero],
         )
     }
 }
@@ -80,25 +97,31 @@ impl Spline1D for Cubic {
     const SUPPORT: usize = 4;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let (i, f) = floor_split(xi);
+        let (b, w, dw) = Self::eval_lanes(xi);
+        (b as isize, w, dw)
+    }
+    #[inline(always)]
+    fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
+        let c = V::splat;
+        let f = xi.floor_lanes();
         let t = xi - f; // in [0, 1)
-        let s = 1.0 - t;
+        let s = c(1.0) - t;
         let t2 = t * t;
         let t3 = t2 * t;
-        const SIXTH: f64 = 1.0 / 6.0;
+        let sixth = c(1.0 / 6.0);
         (
-            i - 1,
+            f - c(1.0),
             [
-                s * s * s * SIXTH,
-                (3.0 * t3 - 6.0 * t2 + 4.0) * SIXTH,
-                (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) * SIXTH,
-                t3 * SIXTH,
+                s * s * s * sixth,
+                (c(3.0) * t3 - c(6.0) * t2 + c(4.0)) * sixth,
+                (c(-3.0) * t3 + c(3.0) * t2 + c(3.0) * t + c(1.0)) * sixth,
+                t3 * sixth,
             ],
             [
-                -0.5 * s * s,
-                1.5 * t2 - 2.0 * t,
-                -1.5 * t2 + t + 0.5,
-                0.5 * t2,
+                c(-0.5) * s * s,
+                c(1.5) * t2 - c(2.0) * t,
+                c(-1.5) * t2 + t + c(0.5),
+                c(0.5) * t2,
             ],
         )
     }
