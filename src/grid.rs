@@ -49,9 +49,11 @@ pub struct Axis {
     pub lower: Boundary,
     /// Boundary at the upper side.
     pub upper: Boundary,
-    /// Storage index -> (canonical storage index, sign for the normal component).
-    cell_map: Vec<(usize, f64)>,
-    node_map: Vec<(usize, f64)>,
+    /// The storage indices that are not canonical, in increasing order, each
+    /// with its canonical storage index and the sign of the normal
+    /// component there.
+    cell_map: Vec<(usize, usize, f64)>,
+    node_map: Vec<(usize, usize, f64)>,
     /// Storage index -> fraction of a full node volume (½ on a non-periodic boundary node).
     node_weight: Vec<f64>,
 }
@@ -78,6 +80,8 @@ impl Axis {
                 };
                 ((c + g) as usize, sign)
             })
+            .enumerate()
+            .filter_map(|(s, (t, sign))| (t != s).then_some((s, t, sign)))
             .collect();
         let node_map = (0..n + 1 + 2 * GHOST)
             .map(|s| {
@@ -93,6 +97,8 @@ impl Axis {
                 };
                 ((c + g) as usize, sign)
             })
+            .enumerate()
+            .filter_map(|(s, (t, sign))| (t != s).then_some((s, t, sign)))
             .collect();
         let node_weight = (0..n + 1 + 2 * GHOST)
             .map(|s| {
@@ -144,7 +150,7 @@ impl Axis {
         false
     }
 
-    fn map(&self, stagger: Stagger) -> &[(usize, f64)] {
+    fn map(&self, stagger: Stagger) -> &[(usize, usize, f64)] {
         match stagger {
             Stagger::Cell => &self.cell_map,
             Stagger::Node => &self.node_map,
@@ -256,21 +262,17 @@ impl Grid {
         let sy = normal == Some(1);
         for j in 0..nys {
             let row = &mut f[j * nxs..(j + 1) * nxs];
-            for (s, &(t, sign)) in mx.iter().enumerate() {
-                if t != s {
-                    let v = row[s];
-                    row[t] += if sx { sign * v } else { v };
-                    row[s] = 0.0;
-                }
+            for &(s, t, sign) in mx {
+                let v = row[s];
+                row[t] += if sx { sign * v } else { v };
+                row[s] = 0.0;
             }
         }
-        for (s, &(t, sign)) in my.iter().enumerate() {
-            if t != s {
-                for i in 0..nxs {
-                    let v = f[s * nxs + i];
-                    f[t * nxs + i] += if sy { sign * v } else { v };
-                    f[s * nxs + i] = 0.0;
-                }
+        for &(s, t, sign) in my {
+            for i in 0..nxs {
+                let v = f[s * nxs + i];
+                f[t * nxs + i] += if sy { sign * v } else { v };
+                f[s * nxs + i] = 0.0;
             }
         }
     }
@@ -284,24 +286,20 @@ impl Grid {
         let sx = normal == Some(0);
         let sy = normal == Some(1);
         for row in f.chunks_exact_mut(nxs) {
-            for (s, &(t, sign)) in mx.iter().enumerate() {
-                if t != s {
-                    row[s] = if sx { sign * row[t] } else { row[t] };
-                }
+            for &(s, t, sign) in mx {
+                row[s] = if sx { sign * row[t] } else { row[t] };
             }
         }
-        for (s, &(t, sign)) in my.iter().enumerate() {
-            if t != s {
-                let (src, dst) = if t < s {
-                    let (a, b) = f.split_at_mut(s * nxs);
-                    (&a[t * nxs..(t + 1) * nxs], &mut b[..nxs])
-                } else {
-                    let (a, b) = f.split_at_mut(t * nxs);
-                    (&b[..nxs], &mut a[s * nxs..(s + 1) * nxs])
-                };
-                for (d, &v) in dst.iter_mut().zip(src) {
-                    *d = if sy { sign * v } else { v };
-                }
+        for &(s, t, sign) in my {
+            let (src, dst) = if t < s {
+                let (a, b) = f.split_at_mut(s * nxs);
+                (&a[t * nxs..(t + 1) * nxs], &mut b[..nxs])
+            } else {
+                let (a, b) = f.split_at_mut(t * nxs);
+                (&b[..nxs], &mut a[s * nxs..(s + 1) * nxs])
+            };
+            for (d, &v) in dst.iter_mut().zip(src) {
+                *d = if sy { sign * v } else { v };
             }
         }
     }

@@ -210,49 +210,61 @@ impl FloorCounts {
 /// volume update runs, else the cell area) and `p = (γ-1)ρe` in cells; fills
 /// the ghost layers.
 pub fn derive_primitives(grid: &Grid, s: &mut GridState, gamma: f64) {
-    let nxs = grid.x.len(Stagger::Node);
-    for (k, ((m, u), v)) in s
-        .node_mass
-        .iter()
-        .zip(s.node_u.iter_mut())
-        .zip(s.node_v.iter_mut())
+    use rayon::prelude::*;
+    // Row by row, in parallel (each point on its own: the same bits for
+    // any thread count).
+    let (ax, ay) = (&grid.x, &grid.y);
+    let nxs = ax.len(Stagger::Node);
+    let mass = &s.node_mass;
+    s.node_u
+        .par_chunks_mut(nxs)
+        .zip(s.node_v.par_chunks_mut(nxs))
+        .zip(mass.par_chunks(nxs))
         .enumerate()
-    {
-        if *m > 0.0 {
-            *u /= m;
-            *v /= m;
-        } else {
-            *u = 0.0;
-            *v = 0.0;
-        }
-        let (i, j) = (k % nxs, k / nxs);
-        if grid.x.is_wall_node(i) {
-            *u = 0.0;
-        }
-        if grid.y.is_wall_node(j) {
-            *v = 0.0;
-        }
-    }
+        .for_each(|(j, ((u, v), m))| {
+            let wall_y = ay.is_wall_node(j);
+            for (i, ((u, v), &m)) in u.iter_mut().zip(v.iter_mut()).zip(m).enumerate() {
+                if m > 0.0 {
+                    *u /= m;
+                    *v /= m;
+                } else {
+                    *u = 0.0;
+                    *v = 0.0;
+                }
+                if ax.is_wall_node(i) {
+                    *u = 0.0;
+                }
+                if wall_y {
+                    *v = 0.0;
+                }
+            }
+        });
     grid.fill(Stagger::Node, &mut s.node_mass, None);
     grid.fill(Stagger::Node, &mut s.node_u, Some(0));
     grid.fill(Stagger::Node, &mut s.node_v, Some(1));
 
     let area = grid.cell_area();
-    for k in 0..s.cell_mass.len() {
-        let m = s.cell_mass[k];
-        if m > 0.0 {
-            let vol = s.cell_volume.as_ref().map_or(area, |v| v[k]);
-            let rho = if vol > 0.0 { m / vol } else { m / area };
-            let e = s.cell_energy[k] / m;
-            s.rho[k] = rho;
-            s.e[k] = e;
-            s.p[k] = (gamma - 1.0) * rho * e;
-        } else {
-            s.rho[k] = 0.0;
-            s.e[k] = 0.0;
-            s.p[k] = 0.0;
-        }
-    }
+    let nxc = ax.len(Stagger::Cell);
+    let (mass, energy, volume) = (&s.cell_mass, &s.cell_energy, s.cell_volume.as_deref());
+    s.rho
+        .par_chunks_mut(nxc)
+        .zip(s.e.par_chunks_mut(nxc))
+        .zip(s.p.par_chunks_mut(nxc))
+        .enumerate()
+        .for_each(|(j, ((rho, e), p))| {
+            for (i, ((rho, e), p)) in rho.iter_mut().zip(e).zip(p).enumerate() {
+                let k = j * nxc + i;
+                let m = mass[k];
+                if m > 0.0 {
+                    let vol = volume.map_or(area, |v| v[k]);
+                    *rho = if vol > 0.0 { m / vol } else { m / area };
+                    *e = energy[k] / m;
+                    *p = (gamma - 1.0) * *rho * *e;
+                } else {
+                    (*rho, *e, *p) = (0.0, 0.0, 0.0);
+                }
+            }
+        });
     for f in [
         &mut s.cell_mass,
         &mut s.cell_energy,

@@ -784,8 +784,10 @@ impl Simulation {
         let t0 = Instant::now();
         let n = self.particles.len();
         let sc = &mut self.scratch;
+        // The node velocity at the particles, for the push: in each piece's
+        // own buffer when the push is in the pieces, else whole arrays.
         for a in [&mut sc.ul, &mut sc.vl] {
-            a.resize(n, 0.0);
+            a.resize(if push { 0 } else { n }, 0.0);
         }
         let p = &mut self.particles;
         let s = &self.state;
@@ -963,7 +965,7 @@ impl Simulation {
                         let t_piece = Instant::now();
                         let start = c * G2P_PIECE;
                         let pos = (&*x, &*y);
-                        inc.resize(u.len(), extra_heat, in_pieces);
+                        inc.resize(u.len(), extra_heat, in_pieces, push);
                         let PieceIncrements {
                             du,
                             dv,
@@ -971,7 +973,14 @@ impl Simulation {
                             dq,
                             heat: heat_p,
                             grad: local_grad,
+                            ul: ul_p,
+                            vl: vl_p,
                         } = inc;
+                        let (ul, vl) = if push {
+                            (&mut ul_p[..], &mut vl_p[..])
+                        } else {
+                            (ul, vl)
+                        };
                         {
                             let mut vals: [&mut [f64]; 7] =
                                 [ul, vl, du, dv, &mut [], &mut [], &mut []];
@@ -1248,8 +1257,8 @@ fn volume_pieces(volume: &Option<Box<dyn VolumeRuntime>>) -> Option<&dyn VolumeP
 }
 
 /// One thread's increments of a piece of particles: node velocity change,
-/// cell work, viscous work, heat, and the velocity gradient of a volume
-/// update done piece by piece.
+/// cell work, viscous work, heat, the velocity gradient of a volume update
+/// done piece by piece, and the node velocity of a push done there.
 #[derive(Debug, Default)]
 struct PieceIncrements {
     du: Vec<f64>,
@@ -1258,16 +1267,21 @@ struct PieceIncrements {
     dq: Vec<f64>,
     heat: Vec<f64>,
     grad: [Vec<f64>; 4],
+    ul: Vec<f64>,
+    vl: Vec<f64>,
 }
 
 impl PieceIncrements {
-    fn resize(&mut self, len: usize, heat: bool, grad: bool) {
+    fn resize(&mut self, len: usize, heat: bool, grad: bool, push: bool) {
         for a in [&mut self.du, &mut self.dv, &mut self.de, &mut self.dq] {
             a.resize(len, 0.0);
         }
         self.heat.resize(if heat { len } else { 0 }, 0.0);
         for g in &mut self.grad {
             g.resize(if grad { len } else { 0 }, 0.0);
+        }
+        for a in [&mut self.ul, &mut self.vl] {
+            a.resize(if push { len } else { 0 }, 0.0);
         }
     }
 }
