@@ -818,14 +818,15 @@ impl Simulation {
         let extra_heat = heat || limiter_heat;
         if extra_heat {
             sc.heat_nodes.clear();
-            sc.heat_nodes.extend((0..s.node_du.len()).map(|k| {
-                let kinetic = if heat {
-                    0.5 * (s.node_du[k] * s.node_du[k] + s.node_dv[k] * s.node_dv[k])
-                } else {
-                    0.0
-                };
-                kinetic + if limiter_heat { s.node_heat[k] } else { 0.0 }
-            }));
+            sc.heat_nodes
+                .par_extend((0..s.node_du.len()).into_par_iter().map(|k| {
+                    let kinetic = if heat {
+                        0.5 * (s.node_du[k] * s.node_du[k] + s.node_dv[k] * s.node_dv[k])
+                    } else {
+                        0.0
+                    };
+                    kinetic + if limiter_heat { s.node_heat[k] } else { 0.0 }
+                }));
         }
         // The node fields: velocity and increments, the time-centred
         // velocity (differentiated, its values not asked for: a lane group of
@@ -865,7 +866,7 @@ impl Simulation {
         match self.energy_share {
             EnergyShare::Adiabatic => {
                 sc.work
-                    .extend(s.cell_work_p.iter().zip(&s.cell_energy).map(|(w, e)| {
+                    .par_extend(s.cell_work_p.par_iter().zip(&s.cell_energy).map(|(w, e)| {
                         if *e > 0.0 {
                             w / e
                         } else {
@@ -875,7 +876,7 @@ impl Simulation {
             }
             EnergyShare::Mass => {
                 sc.work
-                    .extend(s.cell_work_p.iter().zip(&s.cell_mass).map(|(w, m)| {
+                    .par_extend(s.cell_work_p.par_iter().zip(&s.cell_mass).map(|(w, m)| {
                         if *m > 0.0 {
                             w / m
                         } else {
@@ -886,12 +887,13 @@ impl Simulation {
         }
         sc.visc.clear();
         sc.visc
-            .extend(
-                s.cell_work_q
-                    .iter()
-                    .zip(&s.cell_mass)
-                    .map(|(w, m)| if *m > 0.0 { w / m } else { 0.0 }),
-            );
+            .par_extend(s.cell_work_q.par_iter().zip(&s.cell_mass).map(|(w, m)| {
+                if *m > 0.0 {
+                    w / m
+                } else {
+                    0.0
+                }
+            }));
         transfers.prepare(
             grid,
             Stagger::Cell,

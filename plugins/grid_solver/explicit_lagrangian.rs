@@ -374,10 +374,13 @@ impl GridSolverRuntime for ExplicitRuntime {
             let (mxx, mxy) = self
                 .maxwell
                 .get_or_insert_with(|| (grid.field(Stagger::Cell), grid.field(Stagger::Cell)));
-            for (k, (xx, xy)) in mxx.iter_mut().zip(mxy.iter_mut()).enumerate() {
-                *xx = 0.5 * area * (b.x[k] * b.x[k] - b.y[k] * b.y[k]);
-                *xy = area * b.x[k] * b.y[k];
-            }
+            mxx.par_iter_mut()
+                .zip(mxy.par_iter_mut())
+                .enumerate()
+                .for_each(|(k, (xx, xy))| {
+                    *xx = 0.5 * area * (b.x[k] * b.x[k] - b.y[k] * b.y[k]);
+                    *xy = area * b.x[k] * b.y[k];
+                });
         }
         let maxwell = if s.magnetic.is_some() {
             self.maxwell.as_ref()
@@ -492,33 +495,44 @@ impl GridSolverRuntime for ExplicitRuntime {
             }
             grid.fill(Stagger::Node, &mut s.node_ul, Some(0));
             grid.fill(Stagger::Node, &mut s.node_vl, Some(1));
-            for (((du, dv), (ul, vl)), (u, v)) in s
-                .node_du
-                .iter_mut()
-                .zip(s.node_dv.iter_mut())
-                .zip(s.node_ul.iter().zip(&s.node_vl))
-                .zip(s.node_u.iter().zip(&s.node_v))
-            {
-                *du = ul - u;
-                *dv = vl - v;
-            }
+            s.node_du
+                .par_chunks_mut(nxn)
+                .zip(s.node_dv.par_chunks_mut(nxn))
+                .zip(s.node_ul.par_chunks(nxn).zip(s.node_vl.par_chunks(nxn)))
+                .zip(s.node_u.par_chunks(nxn).zip(s.node_v.par_chunks(nxn)))
+                .for_each(|(((du, dv), (ul, vl)), (u, v))| {
+                    for i in 0..du.len() {
+                        du[i] = ul[i] - u[i];
+                        dv[i] = vl[i] - v[i];
+                    }
+                });
             if pass == 1 {
                 break;
             }
             let (ul, vl) = (&s.node_ul, &s.node_vl);
             let cxc = grid.x.canonical(Stagger::Cell);
             let cyc = grid.y.canonical(Stagger::Cell);
-            let mut turned = 0u64;
-            for j in cyc {
-                for i in cxc.clone() {
-                    let k = j * nxc + i;
-                    let q_part = self.ptot[k] - area * self.pcell[k];
-                    if q_part > 0.0 && self.div[k] + divergence(ul, vl, nxn, i, j, hx, hy) > 0.0 {
-                        self.ptot[k] = area * self.pcell[k];
-                        turned += 1;
+            let (pcell, div) = (&self.pcell, &self.div);
+            let turned: u64 = self
+                .ptot
+                .par_chunks_mut(nxc)
+                .enumerate()
+                .map(|(j, row)| {
+                    let mut turned = 0;
+                    if !cyc.contains(&j) {
+                        return turned;
                     }
-                }
-            }
+                    for i in cxc.clone() {
+                        let k = j * nxc + i;
+                        let q_part = row[i] - area * pcell[k];
+                        if q_part > 0.0 && div[k] + divergence(ul, vl, nxn, i, j, hx, hy) > 0.0 {
+                            row[i] = area * pcell[k];
+                            turned += 1;
+                        }
+                    }
+                    turned
+                })
+                .sum();
             if turned == 0 {
                 break;
             }
