@@ -176,7 +176,7 @@ impl MarkerAxis {
     }
 
     /// Marker index and position offset of logical index `a`.
-    #[inline]
+    #[inline(always)]
     fn resolve(&self, a: i64) -> (usize, f64) {
         let m = self.count as i64;
         if self.periodic {
@@ -281,16 +281,22 @@ impl Markers {
     }
 
     /// Corners of quadrilateral `(a, b)` with their periodic part `Ā`.
-    #[inline]
+    #[inline(always)]
     fn quad(&self, a: i64, b: i64, mean: [f64; 2]) -> Quad {
-        let corner = |da: i64, db: i64| {
-            let (i, ox) = self.ax.resolve(a + da);
-            let (j, oy) = self.ay.resolve(b + db);
+        // Each of the two columns and two rows resolved once.
+        let [c0, c1] = [a, a + 1].map(|a| self.ax.resolve(a));
+        let [r0, r1] = [b, b + 1].map(|b| self.ay.resolve(b));
+        let corner = |(i, ox): (usize, f64), (j, oy): (usize, f64)| {
             let k = j * self.ax.count + i;
             let (x, y) = (self.x[k], self.y[k]);
             (x + ox, y + oy, self.a[k] - mean[0] * y + mean[1] * x)
         };
-        [corner(0, 0), corner(1, 0), corner(1, 1), corner(0, 1)]
+        [
+            corner(c0, r0),
+            corner(c1, r0),
+            corner(c1, r1),
+            corner(c0, r1),
+        ]
     }
 }
 
@@ -617,8 +623,8 @@ impl MagneticRuntime for MovingRuntime {
         let (wx, wy) = &mut self.wrapped;
         wx.clear();
         wy.clear();
-        wx.extend(m.x.iter().map(|&x| m.ax.wrap(x)));
-        wy.extend(m.y.iter().map(|&y| m.ay.wrap(y)));
+        wx.par_extend(m.x.par_iter().map(|&x| m.ax.wrap(x)));
+        wy.par_extend(m.y.par_iter().map(|&y| m.ay.wrap(y)));
         let (vx, vy) = &mut self.vel;
         vx.resize(n, 0.0);
         vy.resize(n, 0.0);
@@ -629,10 +635,9 @@ impl MagneticRuntime for MovingRuntime {
             &[&state.node_ul, &state.node_vl],
             &mut [vx, vy],
         );
-        for k in 0..n {
-            m.x[k] += ctx.dt * vx[k];
-            m.y[k] += ctx.dt * vy[k];
-        }
+        let dt = ctx.dt;
+        m.x.par_iter_mut().zip(&*vx).for_each(|(x, v)| *x += dt * v);
+        m.y.par_iter_mut().zip(&*vy).for_each(|(y, v)| *y += dt * v);
         self.steps_since_remap += 1;
         let (sine, stretch, area) = distortion(m, grid.x.d.min(grid.y.d));
         let r = self.remap;
