@@ -903,9 +903,7 @@ impl Simulation {
         let a = self.pic_fraction;
         let adiabatic = self.energy_share == EnergyShare::Adiabatic;
         let floor = self.floors.and_then(|f| f.specific_energy).unwrap_or(0.0);
-        let healthy = |e: f64, u: f64, v: f64| {
-            (e > 0.0 && e >= floor) && e.is_finite() && u.is_finite() && v.is_finite()
-        };
+        let healthy = |e: f64, u: f64, v: f64| healthy(e, u, v, floor);
         // The pieces: the particles' velocity and energy, the node velocity
         // the push needs, the velocity gradient a whole volume update needs,
         // the columns of a volume update done piece by piece.
@@ -1017,29 +1015,25 @@ impl Simulation {
                             &mut [],
                             &mut [],
                         );
-                        let mut first_bad = None;
-                        for (i, ((u, v), e)) in
-                            u.iter_mut().zip(v.iter_mut()).zip(e.iter_mut()).enumerate()
-                        {
-                            let (u0, v0) = (*u, *v);
-                            *u = (1.0 - a) * (u0 + du[i]) + a * ul[i];
-                            *v = (1.0 - a) * (v0 + dv[i]) + a * vl[i];
-                            let mut gain = if adiabatic { de[i] * *e } else { de[i] } + dq[i];
-                            if extra_heat {
-                                gain += heat_p[i];
+                        let flow = [&mut *u, &mut *v, &mut *e];
+                        let node = [&*ul, &*vl];
+                        let inc = [&du[..], dv, de, dq];
+                        // (The heat buffer is empty where there is no heat.)
+                        let first_bad = match (adiabatic, heat) {
+                            (true, true) => {
+                                flip_piece::<true, true>(a, floor, flow, node, inc, heat_p)
                             }
-                            if heat {
-                                // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu
-                                // minus the particle's own, never negative for pure FLIP
-                                // (Jensen), summing to the grid's exactly.
-                                let own_gain = 0.5 * (*u * *u + *v * *v - u0 * u0 - v0 * v0);
-                                gain += u0 * du[i] + v0 * dv[i] - own_gain;
+                            (true, false) => {
+                                flip_piece::<true, false>(a, floor, flow, node, inc, heat_p)
                             }
-                            *e += gain;
-                            if !healthy(*e, *u, *v) && first_bad.is_none() {
-                                first_bad = Some(start + i);
+                            (false, true) => {
+                                flip_piece::<false, true>(a, floor, flow, node, inc, heat_p)
+                            }
+                            (false, false) => {
+                                flip_piece::<false, false>(a, floor, flow, node, inc, heat_p)
                             }
                         }
+                        .map(|i| start + i);
                         let mut volume_bad = None;
                         if let Some(vp) = volume_pieces {
                             let t_volume = Instant::now();
@@ -1210,24 +1204,21 @@ fn push_piece(
     keep: &mut [bool],
 ) -> (usize, bool) {
     let (ax, ay) = (&grid.x, &grid.y);
+    let (xhi, yhi) = (ax.hi(), ay.hi());
+    // Every slice cut to the piece's length once: no bounds checks below.
+    let n = x.len();
+    let (y, u, v, keep) = (&mut y[..n], &mut u[..n], &mut v[..n], &mut keep[..n]);
+    let (ul, vl) = (&ul[..n], &vl[..n]);
     let (mut removed, mut non_finite) = (0, false);
-    for i in 0..x.len() {
-        let (nx, keep_x) = apply_boundary(
-            x[i] + dt * ul[i],
-            &mut u[i],
-            ax.lo,
-            ax.hi(),
-            ax.lower,
-            ax.upper,
-        );
-        let (ny, keep_y) = apply_boundary(
-            y[i] + dt * vl[i],
-            &mut v[i],
-            ay.lo,
-            ay.hi(),
-            ay.lower,
-            ay.upper,
-        );
+    for i in 0..n {
+        let (nx, ny) = (x[i] + dt * ul[i], y[i] + dt * vl[i]);
+        if (nx >= ax.lo) & (nx < xhi) & (ny >= ay.lo) & (ny < yhi) {
+            // Inside the domain (so finite): what `apply_boundary` leaves.
+            (x[i], y[i], keep[i]) = (nx, ny, true);
+            continue;
+        }
+        let (nx, keep_x) = apply_boundary(nx, &mut u[i], ax.lo, xhi, ax.lower, ax.upper);
+        let (ny, keep_y) = apply_boundary(ny, &mut v[i], ay.lo, yhi, ay.lower, ay.upper);
         x[i] = nx;
         y[i] = ny;
         keep[i] = keep_x && keep_y;
@@ -1235,6 +1226,58 @@ fn push_piece(
         non_finite |= !(nx.is_finite() && ny.is_finite());
     }
     (removed, non_finite)
+}
+
+/// Whether a particle's state may go on: a positive specific energy, at
+/// least `floor`, and finite values.
+#[inline(always)]
+fn healthy(e: f64, u: f64, v: f64, floor: f64) -> bool {
+    // `&`, not `&&`: every test is cheap, and a branch per test costs more.
+    (e > 0.0) & (e >= floor) & e.is_finite() & u.is_finite() & v.is_finite()
+}
+
+/// Step 4's update of one piece: the FLIP increments `du`, `dv` with the PIC
+/// blend `a` toward the node velocity `ul`, `vl`; the cell work `de` (per
+/// unit of internal energy when `ADIABATIC`, else per unit mass) and the
+/// viscous work `dq`; the node `heat` (empty when there is none); and, when
+/// `HEAT`, the kinetic deficit. Returns the first particle of the piece that
+/// is not [`healthy`]. Every slice is cut to the piece's length once, so
+/// the loop runs without bounds checks, and the first failure is kept by a
+/// branch-free minimum.
+#[inline(always)]
+fn flip_piece<const ADIABATIC: bool, const HEAT: bool>(
+    a: f64,
+    floor: f64,
+    [u, v, e]: [&mut [f64]; 3],
+    [ul, vl]: [&[f64]; 2],
+    [du, dv, de, dq]: [&[f64]; 4],
+    heat: &[f64],
+) -> Option<usize> {
+    let n = u.len();
+    let (v, e, ul, vl) = (&mut v[..n], &mut e[..n], &ul[..n], &vl[..n]);
+    let (du, dv, de, dq) = (&du[..n], &dv[..n], &de[..n], &dq[..n]);
+    let heat = (!heat.is_empty()).then(|| &heat[..n]);
+    let mut first_bad = usize::MAX;
+    for i in 0..n {
+        let (u0, v0) = (u[i], v[i]);
+        u[i] = (1.0 - a) * (u0 + du[i]) + a * ul[i];
+        v[i] = (1.0 - a) * (v0 + dv[i]) + a * vl[i];
+        let mut gain = if ADIABATIC { de[i] * e[i] } else { de[i] } + dq[i];
+        if let Some(h) = heat {
+            gain += h[i];
+        }
+        if HEAT {
+            // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu minus
+            // the particle's own, never negative for pure FLIP (Jensen),
+            // summing to the grid's exactly.
+            let own_gain = 0.5 * (u[i] * u[i] + v[i] * v[i] - u0 * u0 - v0 * v0);
+            gain += u0 * du[i] + v0 * dv[i] - own_gain;
+        }
+        e[i] += gain;
+        let ok = healthy(e[i], u[i], v[i], floor);
+        first_bad = first_bad.min(if ok { usize::MAX } else { i });
+    }
+    (first_bad < n).then_some(first_bad)
 }
 
 /// Particles per piece of the grid → particle step: small enough that a

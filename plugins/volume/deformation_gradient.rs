@@ -186,22 +186,26 @@ impl VolumePieces for DeformationRuntime {
         let [jxx, jxy, jyx, jyy, jdet, vol, v0] = columns else {
             panic!("the seven columns of DeformationRuntime::columns");
         };
-        let mut first_bad = None;
-        for i in 0..jxx.len() {
-            let (jxx, jxy, jyx, jyy) = (&mut jxx[i], &mut jxy[i], &mut jyx[i], &mut jyy[i]);
-            if let Some(b) = update_one(
-                first + i,
+        // Every slice cut to the piece's length once, so that the loop
+        // below runs without bounds checks; the first failed particle is
+        // kept by a branch-free minimum.
+        let n = jxx.len();
+        let (jxy, jyx, jyy) = (&mut jxy[..n], &mut jyx[..n], &mut jyy[..n]);
+        let (jdet, vol, v0) = (&mut jdet[..n], &mut vol[..n], &v0[..n]);
+        let (gxx, gxy, gyx, gyy) = (&gxx[..n], &gxy[..n], &gyx[..n], &gyy[..n]);
+        let mut first_bad = usize::MAX;
+        for i in 0..n {
+            let healthy = update_one(
                 dt,
                 [gxx[i], gxy[i], gyx[i], gyy[i]],
-                [jxx, jxy, jyx, jyy],
+                [&mut jxx[i], &mut jxy[i], &mut jyx[i], &mut jyy[i]],
                 &mut jdet[i],
                 &mut vol[i],
                 v0[i],
-            ) {
-                first_bad.get_or_insert(b);
-            }
+            );
+            first_bad = first_bad.min(if healthy { usize::MAX } else { i });
         }
-        first_bad
+        (first_bad < n).then(|| (first + first_bad, jdet[first_bad]))
     }
 
     fn failure(
@@ -224,18 +228,17 @@ impl VolumePieces for DeformationRuntime {
 }
 
 /// One particle's update: `J ← (I + Δt ∇u) J`, `det J` as the product of
-/// the step factors, `V = V⁰ |det J|`. Returns the particle and its `det J`
-/// when the step inverts it.
+/// the step factors, `V = V⁰ |det J|`. Returns whether the particle is
+/// healthy: false when the step inverts it.
 #[inline(always)]
 fn update_one(
-    k: usize,
     dt: f64,
     [gxx, gxy, gyx, gyy]: [f64; 4],
     [jxx, jxy, jyx, jyy]: [&mut f64; 4],
     jdet: &mut f64,
     vol: &mut f64,
     v0: f64,
-) -> Option<(usize, f64)> {
+) -> bool {
     let l = Matrix2::new(1.0 + dt * gxx, dt * gxy, dt * gyx, 1.0 + dt * gyy);
     let jm = l * Matrix2::new(*jxx, *jxy, *jyx, *jyy);
     *jxx = jm[(0, 0)];
@@ -248,11 +251,7 @@ fn update_one(
     let step = l.determinant();
     *jdet *= step;
     *vol = v0 * jdet.abs();
-    if step > 0.0 && jdet.is_finite() && *jdet > 0.0 {
-        None
-    } else {
-        Some((k, *jdet))
-    }
+    step > 0.0 && jdet.is_finite() && *jdet > 0.0
 }
 
 #[cfg(test)]
