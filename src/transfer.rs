@@ -1266,24 +1266,39 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                     2 * NP
                 }),
             };
-            // Each output point sums the chunk buffers in chunk order.
+            // Each output point sums the chunk buffers in chunk order, row
+            // by row, every output of the batch in one pass over the
+            // buffers (the rows of all outputs, row-major: `nq` per row).
             let bufs = &ws.bufs[..nchunks];
             let bands = &ws.bands[..nchunks];
-            for (q, o) in out.iter_mut().enumerate() {
-                o.par_chunks_mut(nxs).enumerate().for_each(|(j, row)| {
-                    row.iter_mut().for_each(|v| *v = 0.0);
-                    for (buf, &(j0, rows)) in bufs.iter().zip(bands) {
-                        if j >= j0 && j < j0 + rows {
-                            let buf = cache_aligned_part(buf, rows * nxs * l);
-                            let at = (j - j0) * nxs * l;
-                            let src = &buf[at..at + nxs * l];
-                            for (d, s) in row.iter_mut().zip(src.chunks_exact(l)) {
+            let nq = out.len();
+            let mut rows: Vec<&mut [f64]> = Vec::with_capacity(out.len() * grid.dims(stagger).1);
+            let mut each: Vec<_> = out.iter_mut().map(|o| o.chunks_mut(nxs)).collect();
+            while let Some(first) = each[0].next() {
+                rows.push(first);
+                rows.extend(
+                    each[1..]
+                        .iter_mut()
+                        .map(|o| o.next().expect("equal outputs")),
+                );
+            }
+            rows.par_chunks_mut(nq).enumerate().for_each(|(j, out)| {
+                for o in out.iter_mut() {
+                    o.fill(0.0);
+                }
+                for (buf, &(j0, rows)) in bufs.iter().zip(bands) {
+                    if j >= j0 && j < j0 + rows {
+                        let buf = cache_aligned_part(buf, rows * nxs * l);
+                        let at = (j - j0) * nxs * l;
+                        let src = &buf[at..at + nxs * l];
+                        for (q, o) in out.iter_mut().enumerate() {
+                            for (d, s) in o.iter_mut().zip(src.chunks_exact(l)) {
                                 *d += s[q];
                             }
                         }
                     }
-                });
-            }
+                }
+            });
         }
     }
 
