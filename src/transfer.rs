@@ -55,9 +55,6 @@ pub trait Spline1D: Send + Sync + Debug + 'static {
     }
 }
 
-/// A scalar [`Spline1D::eval`].
-pub type ScalarEval = fn(f64) -> (isize, [f64; 4], [f64; 4]);
-
 /// Arithmetic on one value (`f64`) or on the lanes of a vector register at
 /// once: what a [`Spline1D`] and a grid coordinate need. Every operation
 /// rounds each lane exactly as the scalar `f64` operation does (no fused
@@ -76,7 +73,10 @@ pub trait KernelLanes:
     /// [`floor_split`]; no library call).
     fn floor_lanes(self) -> Self;
     /// A scalar [`Spline1D::eval`] applied to each lane.
-    fn per_lane(self, f: ScalarEval) -> (Self, [Self; 4], [Self; 4]);
+    fn per_lane<F: Fn(f64) -> (isize, [f64; 4], [f64; 4])>(
+        self,
+        f: F,
+    ) -> (Self, [Self; 4], [Self; 4]);
 }
 
 impl KernelLanes for f64 {
@@ -89,7 +89,10 @@ impl KernelLanes for f64 {
         floor_split(self).1
     }
     #[inline(always)]
-    fn per_lane(self, f: ScalarEval) -> (f64, [f64; 4], [f64; 4]) {
+    fn per_lane<F: Fn(f64) -> (isize, [f64; 4], [f64; 4])>(
+        self,
+        f: F,
+    ) -> (f64, [f64; 4], [f64; 4]) {
         let (b, w, dw) = f(self);
         (b as f64, w, dw)
     }
@@ -115,6 +118,15 @@ pub fn floor_split(x: f64) -> (isize, f64) {
         let f = x.floor();
         (f.clamp(-FLOOR_INDEX_LIMIT, FLOOR_INDEX_LIMIT) as isize, f)
     }
+}
+
+/// Values that stencil code gets wrong first (zeros of both signs,
+/// infinities, NaN, far outside any grid), for the tests of kernels.
+#[cfg(test)]
+pub(crate) fn awkward_values() -> Vec<f64> {
+    let mut xs = vec![0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN];
+    xs.extend([1e300, -1e300, 4.0e15, -4.0e15, 1e9, -1e9]);
+    xs
 }
 
 /// The largest magnitude of [`floor_split`]'s integer.
@@ -595,7 +607,7 @@ impl KernelLanes for F4 {
         })
     }
     #[inline(always)]
-    fn per_lane(self, f: ScalarEval) -> (F4, [F4; 4], [F4; 4]) {
+    fn per_lane<F: Fn(f64) -> (isize, [f64; 4], [f64; 4])>(self, f: F) -> (F4, [F4; 4], [F4; 4]) {
         let mut x = [0.0; 4];
         self.store(&mut x, 0);
         let (mut b, mut w, mut dw) = ([0.0; 4], [[0.0; 4]; 4], [[0.0; 4]; 4]);
@@ -615,16 +627,22 @@ impl KernelLanes for F4 {
 #[cfg(test)]
 static NARROW_ONLY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Whether the processor has AVX2 (asked once; the answer is cached), so
-/// that the loops compiled for it may run: four-lane stencils always, four
-/// field lanes where [`wide_lanes`] says so. The results are the same bits
-/// either way.
+/// Whether the loops compiled for AVX2 are to run: the processor has it
+/// ([`avx2_found`]) and the unit tests have not asked for the portable
+/// loops. Four-lane stencils then always, four field lanes where
+/// [`wide_lanes`] says so. The results are the same bits either way.
 #[inline]
 fn avx2() -> bool {
     #[cfg(test)]
     if NARROW_ONLY.load(std::sync::atomic::Ordering::Relaxed) {
         return false;
     }
+    avx2_found()
+}
+
+/// Whether the processor has AVX2 (asked once; the answer is cached).
+#[inline]
+fn avx2_found() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2")
@@ -968,24 +986,25 @@ impl<S: Spline1D> SplineTransfers<S> {
     /// loops compiled for it; two elsewhere, the portable ones.
     fn gather_chunks<const NP: usize>(w: usize) -> [GatherChunk; 3] {
         #[cfg(target_arch = "x86_64")]
-        match (w, avx2()) {
-            (4, _) => {
-                return [
-                    Self::gather_chunk_avx::<F4, NP, 0>,
-                    Self::gather_chunk_avx::<F4, NP, 1>,
-                    Self::gather_chunk_avx::<F4, NP, NP>,
+        {
+            fn avx<S: Spline1D, L: Lane, const NP: usize>() -> [GatherChunk; 3] {
+                [
+                    SplineTransfers::<S>::gather_chunk_avx::<L, NP, 0>,
+                    SplineTransfers::<S>::gather_chunk_avx::<L, NP, 1>,
+                    SplineTransfers::<S>::gather_chunk_avx::<L, NP, NP>,
                 ]
             }
-            (_, true) => {
-                return [
-                    Self::gather_chunk_avx::<F2, NP, 0>,
-                    Self::gather_chunk_avx::<F2, NP, 1>,
-                    Self::gather_chunk_avx::<F2, NP, NP>,
-                ]
+            if w == 4 {
+                // Four-lane batches exist only where AVX2 was found (the
+                // test switch `NARROW_ONLY` may have been set since).
+                assert!(avx2_found(), "four-lane fields on a processor without AVX2");
+                return avx::<S, F4, NP>();
             }
-            _ => {}
+            if avx2() {
+                return avx::<S, F2, NP>();
+            }
         }
-        debug_assert_eq!(w, 2);
+        assert_eq!(w, 2, "two or four field lanes");
         [
             Self::gather_chunk::<F2, f64, NP, 0>,
             Self::gather_chunk::<F2, f64, NP, 1>,
@@ -1106,7 +1125,8 @@ impl<S: Spline1D> SplineTransfers<S> {
         let n = pos.0.len();
         let (nxs, nys) = grid.dims(stagger);
         let nchunks = n.div_ceil(CHUNK);
-        assert!(nxs >= S::SUPPORT && nys >= S::SUPPORT);
+        // (Bases are stored as 32-bit indices; see `Lane::bases`.)
+        assert!(nxs >= S::SUPPORT && nys >= S::SUPPORT && nxs.max(nys) <= i32::MAX as usize);
         ws.bufs[..nchunks]
             .par_iter_mut()
             .zip(ws.bands[..nchunks].par_iter_mut())
@@ -1254,14 +1274,18 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                     Self::deposit_batch(grid, stagger, pos, sources, ws, run);
                     4 * NP
                 }),
-                #[cfg(target_arch = "x86_64")]
-                (false, true) => with_groups!(2, nq, NP, {
-                    let run = Self::deposit_chunk_avx::<F2, NP>;
-                    Self::deposit_batch(grid, stagger, pos, sources, ws, run);
-                    2 * NP
-                }),
-                _ => with_groups!(2, nq, NP, {
-                    let run = Self::deposit_chunk::<F2, f64, NP>;
+                (_, avx) => with_groups!(2, nq, NP, {
+                    #[cfg(target_arch = "x86_64")]
+                    let run: DepositChunk = if avx {
+                        Self::deposit_chunk_avx::<F2, NP>
+                    } else {
+                        Self::deposit_chunk::<F2, f64, NP>
+                    };
+                    #[cfg(not(target_arch = "x86_64"))]
+                    let run: DepositChunk = {
+                        let _ = avx;
+                        Self::deposit_chunk::<F2, f64, NP>
+                    };
                     Self::deposit_batch(grid, stagger, pos, sources, ws, run);
                     2 * NP
                 }),
@@ -1272,6 +1296,10 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             let bufs = &ws.bufs[..nchunks];
             let bands = &ws.bands[..nchunks];
             let nq = out.len();
+            assert!(
+                out.iter().all(|o| o.len() == grid.len(stagger)),
+                "every output holds one value per {stagger:?} point of the grid"
+            );
             let mut rows: Vec<&mut [f64]> = Vec::with_capacity(out.len() * grid.dims(stagger).1);
             let mut each: Vec<_> = out.iter_mut().map(|o| o.chunks_mut(nxs)).collect();
             while let Some(first) = each[0].next() {
@@ -1427,7 +1455,10 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             // the unchecked loads of `gather_chunk` stay in `il`.
             let points = nxs.checked_mul(nys).and_then(|p| p.checked_mul(w * np));
             assert!(
-                points.is_some_and(|p| il.len() >= p) && nxs >= S::SUPPORT && nys >= S::SUPPORT,
+                points.is_some_and(|p| il.len() >= p)
+                    && nxs >= S::SUPPORT
+                    && nys >= S::SUPPORT
+                    && nxs.max(nys) <= i32::MAX as usize,
                 "fields prepared on this grid"
             );
             assert!(
@@ -1588,16 +1619,7 @@ mod tests {
                 }
             }
             let h = 1.0 / 12.0;
-            let mut xs = vec![
-                0.0,
-                -0.0,
-                f64::INFINITY,
-                f64::NEG_INFINITY,
-                f64::NAN,
-                1e300,
-                -1e300,
-                1e9,
-            ];
+            let mut xs = awkward_values();
             for k in -40..40 {
                 // Nodes, cell centres and the points beside them.
                 let v = -0.5 + k as f64 * 0.5 * h;
@@ -1626,17 +1648,7 @@ mod tests {
     /// huge values, infinities and NaN.
     #[test]
     fn floor_split_equals_floor() {
-        let mut xs = vec![
-            0.0,
-            -0.0,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::NAN,
-            4.0e15,
-            -4.0e15,
-            1e300,
-            -1e300,
-        ];
+        let mut xs = awkward_values();
         for k in -50..50 {
             let v = k as f64 * 0.5;
             xs.extend([v, v.next_up(), v.next_down(), v + 1e-9, v - 1e-9]);

@@ -4,7 +4,7 @@
 use crate::error::ScenarioError;
 use crate::plugin::Kernel;
 use crate::register_plugin;
-use crate::transfer::{KernelLanes, Spline1D, SplineTransfers, Transfers};
+use crate::transfer::{floor_split, KernelLanes, Spline1D, SplineTransfers, Transfers};
 use serde::{Deserialize, Serialize};
 
 /// `{"type": "bspline", "order": 2}`.
@@ -50,12 +50,21 @@ pub struct Quadratic;
 #[derive(Debug)]
 pub struct Cubic;
 
+/// The scalar [`Spline1D::eval`] of a kernel whose `eval_lanes` returns
+/// the base `floor - shift`: the weights of `eval_lanes`, and the base as
+/// the integer of [`floor_split`] (saturated at ±`FLOOR_INDEX_LIMIT`, NaN
+/// giving 0) less `shift`, so that a caller may add to it without overflow.
+#[inline(always)]
+fn scalar<S: Spline1D>(xi: f64, shift: f64) -> (isize, [f64; 4], [f64; 4]) {
+    let (b, w, dw) = S::eval_lanes(xi);
+    (floor_split(b + shift).0 - shift as isize, w, dw)
+}
+
 impl Spline1D for Linear {
     const SUPPORT: usize = 2;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let (b, w, dw) = Self::eval_lanes(xi);
-        (b as isize, w, dw)
+        scalar::<Self>(xi, 0.0)
     }
     #[inline(always)]
     fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
@@ -74,8 +83,7 @@ impl Spline1D for Quadratic {
     const SUPPORT: usize = 3;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let (b, w, dw) = Self::eval_lanes(xi);
-        (b as isize, w, dw)
+        scalar::<Self>(xi, 1.0)
     }
     #[inline(always)]
     fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
@@ -97,8 +105,7 @@ impl Spline1D for Cubic {
     const SUPPORT: usize = 4;
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
-        let (b, w, dw) = Self::eval_lanes(xi);
-        (b as isize, w, dw)
+        scalar::<Self>(xi, 1.0)
     }
     #[inline(always)]
     fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
@@ -160,6 +167,63 @@ mod tests {
                 let r = xi - (base + a as isize) as f64;
                 let limit = S::SUPPORT as f64 / 2.0;
                 assert!(r.abs() <= limit + 1e-12, "{xi}: point {a} at distance {r}");
+            }
+        }
+    }
+
+    /// The kernels, written once for every width, give the bits of the
+    /// plain scalar formulas they replaced (kept here as the reference):
+    /// bases, weights and derivatives, at integers and beside them,
+    /// half-integers, far away, at infinities and NaN.
+    #[test]
+    fn kernels_equal_their_scalar_formulas_bit_for_bit() {
+        type Eval = (isize, [f64; 4], [f64; 4]);
+        fn linear(xi: f64) -> Eval {
+            let (i, f) = floor_split(xi);
+            let t = xi - f;
+            (i, [1.0 - t, t, 0.0, 0.0], [-1.0, 1.0, 0.0, 0.0])
+        }
+        fn quadratic(xi: f64) -> Eval {
+            let (i, c) = floor_split(xi + 0.5);
+            let d = xi - c;
+            let (a, b) = (0.5 - d, 0.5 + d);
+            let w = [0.5 * a * a, 0.75 - d * d, 0.5 * b * b, 0.0];
+            (i - 1, w, [-a, -2.0 * d, b, 0.0])
+        }
+        fn cubic(xi: f64) -> Eval {
+            let (i, f) = floor_split(xi);
+            let t = xi - f;
+            let s = 1.0 - t;
+            let (t2, t3) = (t * t, t * t * t);
+            const SIXTH: f64 = 1.0 / 6.0;
+            let w = [
+                s * s * s * SIXTH,
+                (3.0 * t3 - 6.0 * t2 + 4.0) * SIXTH,
+                (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) * SIXTH,
+                t3 * SIXTH,
+            ];
+            let dw = [
+                -0.5 * s * s,
+                1.5 * t2 - 2.0 * t,
+                -1.5 * t2 + t + 0.5,
+                0.5 * t2,
+            ];
+            (i - 1, w, dw)
+        }
+        let mut xs = crate::transfer::awkward_values();
+        xs.extend([1e9 - 0.5, -1e9 + 0.5, 1e9 + 0.5, 4.5e15, -4.5e15]);
+        for k in -60..60 {
+            let v = k as f64 * 0.25;
+            xs.extend([v, v.next_up(), v.next_down(), v + 0.123_456_789]);
+        }
+        let bits = |e: Eval| (e.0, e.1.map(f64::to_bits), e.2.map(f64::to_bits));
+        for x in xs {
+            for (name, got, want) in [
+                ("linear", Linear::eval(x), linear(x)),
+                ("quadratic", Quadratic::eval(x), quadratic(x)),
+                ("cubic", Cubic::eval(x), cubic(x)),
+            ] {
+                assert_eq!(bits(got), bits(want), "{name} at {x}");
             }
         }
     }
