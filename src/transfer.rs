@@ -171,6 +171,10 @@ pub trait Transfers: Send + Sync + Debug {
     fn support(&self) -> usize;
     /// Deposits: `out[k][g] = Σ_p source_k[p] W(x_p - x_g)` over storage points `g`
     /// (ghost layers included; the caller folds them). Overwrites `out`.
+    ///
+    /// # Panics
+    /// Unless there is one output per source, each with one value per
+    /// point of the lattice (`grid.len(stagger)`).
     fn deposit(
         &self,
         grid: &Grid,
@@ -1262,6 +1266,10 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             ws.bands.resize(nchunks, (0, 0));
         }
         assert_eq!(sources.len(), out.len(), "one output per deposit source");
+        assert!(
+            out.iter().all(|o| o.len() == grid.len(stagger)),
+            "every output holds one value per {stagger:?} point of the grid"
+        );
         for (sources, out) in sources.chunks(BATCH).zip(out.chunks_mut(BATCH)) {
             let nq = sources.len();
             // Four field lanes and four-lane stencils on a processor with
@@ -1296,10 +1304,6 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             let bufs = &ws.bufs[..nchunks];
             let bands = &ws.bands[..nchunks];
             let nq = out.len();
-            assert!(
-                out.iter().all(|o| o.len() == grid.len(stagger)),
-                "every output holds one value per {stagger:?} point of the grid"
-            );
             let mut rows: Vec<&mut [f64]> = Vec::with_capacity(out.len() * grid.dims(stagger).1);
             let mut each: Vec<_> = out.iter_mut().map(|o| o.chunks_mut(nxs)).collect();
             while let Some(first) = each[0].next() {

@@ -212,11 +212,15 @@ mod tests {
         }
         let mut xs = crate::transfer::awkward_values();
         xs.extend([1e9 - 0.5, -1e9 + 0.5, 1e9 + 0.5, 4.5e15, -4.5e15]);
+        // Where `c - 1 + 1` need not be `c` (both saturate).
+        xs.extend([2f64.powi(53) + 2.0, -(2f64.powi(53) + 2.0), 9.1e18]);
         for k in -60..60 {
             let v = k as f64 * 0.25;
             xs.extend([v, v.next_up(), v.next_down(), v + 0.123_456_789]);
         }
-        let bits = |e: Eval| (e.0, e.1.map(f64::to_bits), e.2.map(f64::to_bits));
+        // Every NaN as one (Rust leaves NaN payloads unspecified).
+        let one = |v: f64| if v.is_nan() { u64::MAX } else { v.to_bits() };
+        let bits = |e: Eval| (e.0, e.1.map(one), e.2.map(one));
         for x in xs {
             for (name, got, want) in [
                 ("linear", Linear::eval(x), linear(x)),
