@@ -276,7 +276,7 @@ impl<S> Default for SplineTransfers<S> {
 }
 
 /// The storage index of a kernel's base (a whole number as a float, see
-/// [`Spline1D::eval`]) clamped so that the stencil lies in `0..len`:
+/// [`Spline1D::eval_lanes`]) clamped so that the stencil lies in `0..len`:
 /// negative and NaN bases give 0, large and infinite ones `len - support`
 /// (the cast saturates).
 #[inline(always)]
@@ -1303,34 +1303,36 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             // buffers (the rows of all outputs, row-major: `nq` per row).
             let bufs = &ws.bufs[..nchunks];
             let bands = &ws.bands[..nchunks];
-            let nq = out.len();
-            let mut rows: Vec<&mut [f64]> = Vec::with_capacity(out.len() * grid.dims(stagger).1);
+            let mut out_rows: Vec<&mut [f64]> = Vec::with_capacity(nq * grid.dims(stagger).1);
             let mut each: Vec<_> = out.iter_mut().map(|o| o.chunks_mut(nxs)).collect();
             while let Some(first) = each[0].next() {
-                rows.push(first);
-                rows.extend(
+                out_rows.push(first);
+                out_rows.extend(
                     each[1..]
                         .iter_mut()
                         .map(|o| o.next().expect("equal outputs")),
                 );
             }
-            rows.par_chunks_mut(nq).enumerate().for_each(|(j, out)| {
-                for o in out.iter_mut() {
-                    o.fill(0.0);
-                }
-                for (buf, &(j0, rows)) in bufs.iter().zip(bands) {
-                    if j >= j0 && j < j0 + rows {
-                        let buf = cache_aligned_part(buf, rows * nxs * l);
-                        let at = (j - j0) * nxs * l;
-                        let src = &buf[at..at + nxs * l];
-                        for (q, o) in out.iter_mut().enumerate() {
-                            for (d, s) in o.iter_mut().zip(src.chunks_exact(l)) {
-                                *d += s[q];
+            out_rows
+                .par_chunks_mut(nq)
+                .enumerate()
+                .for_each(|(j, out)| {
+                    for o in out.iter_mut() {
+                        o.fill(0.0);
+                    }
+                    for (buf, &(j0, rows)) in bufs.iter().zip(bands) {
+                        if j >= j0 && j < j0 + rows {
+                            let buf = cache_aligned_part(buf, rows * nxs * l);
+                            let at = (j - j0) * nxs * l;
+                            let src = &buf[at..at + nxs * l];
+                            for (q, o) in out.iter_mut().enumerate() {
+                                for (d, s) in o.iter_mut().zip(src.chunks_exact(l)) {
+                                    *d += s[q];
+                                }
                             }
                         }
                     }
-                }
-            });
+                });
         }
     }
 

@@ -251,7 +251,8 @@ fn update_one(
     let step = l.determinant();
     *jdet *= step;
     *vol = v0 * jdet.abs();
-    step > 0.0 && jdet.is_finite() && *jdet > 0.0
+    // `&`, not `&&`: the tests are cheap, and branches cost more.
+    (step > 0.0) & jdet.is_finite() & (*jdet > 0.0)
 }
 
 #[cfg(test)]
