@@ -309,12 +309,27 @@ fn bilinear(q: &Quad, xi: f64, eta: f64, f: impl Fn(&(f64, f64, f64)) -> f64) ->
         + (1.0 - xi) * eta * f(&q[3])
 }
 
+/// Newton steps before [`inverse_bilinear`] settles for a looser residual.
+const NEWTON_STEPS: usize = 20;
+
 /// `(ξ, η)` with `x(ξ, η) = (tx, ty)` by Newton's method from `start`
 /// (`None`: singular or no convergence).
+///
+/// The tight test asks `|Δξ| + |Δη| < 1e-14`, which round-off in the
+/// residual denies on fine grids (there `Δξ` is the residual over a cell
+/// width): a quarter of the nodes of a 256² grid never pass it, and their
+/// iterates hop among a few neighbouring values. Each iterate is a function
+/// of the one before, so once one repeats an earlier one the iteration
+/// cycles through states that have all failed the tests already; the state
+/// after all [`NEWTON_STEPS`] is then read off the cycle, bit for bit what
+/// taking the remaining steps would give.
 fn inverse_bilinear(q: &Quad, tx: f64, ty: f64, start: (f64, f64)) -> Option<(f64, f64)> {
     let (mut xi, mut eta) = start;
     let scale = (q[2].0 - q[0].0).abs() + (q[2].1 - q[0].1).abs() + (q[1].0 - q[3].0).abs();
-    for _ in 0..20 {
+    // Iterates by their bits (a signed zero is its own state).
+    let mut seen = [(0u64, 0u64); NEWTON_STEPS + 1];
+    seen[0] = (xi.to_bits(), eta.to_bits());
+    for k in 1..=NEWTON_STEPS {
         let fx = bilinear(q, xi, eta, |c| c.0) - tx;
         let fy = bilinear(q, xi, eta, |c| c.1) - ty;
         // ∂x/∂ξ, ∂x/∂η.
@@ -335,6 +350,15 @@ fn inverse_bilinear(q: &Quad, tx: f64, ty: f64, start: (f64, f64)) -> Option<(f6
         }
         if dxi.abs() + deta.abs() < 1e-14 && fx.abs() + fy.abs() <= 1e-13 * scale.max(1e-300) {
             return Some((xi, eta));
+        }
+        let now = (xi.to_bits(), eta.to_bits());
+        seen[k] = now;
+        if let Some(p) = (1..=k).find(|&p| seen[k - p] == now) {
+            // State k is state k - p: state n ≥ k - p is state
+            // k - p + (n - k) mod p.
+            let (x, e) = seen[k - p + (NEWTON_STEPS - k) % p];
+            (xi, eta) = (f64::from_bits(x), f64::from_bits(e));
+            break;
         }
     }
     // Accept a converged-but-noisy result (round-off prevents the tight test).
@@ -812,5 +836,89 @@ mod tests {
             let (s, l, a) = distortion(&m, grid.x.d);
             assert!((s - 1.0).abs() < 1e-12 && (l - 1.0).abs() < 1e-12 && (a - 1.0).abs() < 1e-12);
         }
+    }
+
+    /// The Newton inverse as it was before it read the rest of a cycle off
+    /// the states seen: every step taken. Returns the answer and the steps.
+    fn inverse_bilinear_all_steps(
+        q: &Quad,
+        tx: f64,
+        ty: f64,
+        start: (f64, f64),
+    ) -> (Option<(f64, f64)>, usize) {
+        let (mut xi, mut eta) = start;
+        let scale = (q[2].0 - q[0].0).abs() + (q[2].1 - q[0].1).abs() + (q[1].0 - q[3].0).abs();
+        for k in 1..=NEWTON_STEPS {
+            let fx = bilinear(q, xi, eta, |c| c.0) - tx;
+            let fy = bilinear(q, xi, eta, |c| c.1) - ty;
+            let xa = (q[1].0 - q[0].0) * (1.0 - eta) + (q[2].0 - q[3].0) * eta;
+            let ya = (q[1].1 - q[0].1) * (1.0 - eta) + (q[2].1 - q[3].1) * eta;
+            let xb = (q[3].0 - q[0].0) * (1.0 - xi) + (q[2].0 - q[1].0) * xi;
+            let yb = (q[3].1 - q[0].1) * (1.0 - xi) + (q[2].1 - q[1].1) * xi;
+            let det = xa * yb - xb * ya;
+            if det.abs() <= 1e-300 || !det.is_finite() {
+                return (None, k);
+            }
+            let dxi = (fx * yb - fy * xb) / det;
+            let deta = (fy * xa - fx * ya) / det;
+            xi -= dxi;
+            eta -= deta;
+            if !(xi.is_finite() && eta.is_finite()) || xi.abs() > 1e3 || eta.abs() > 1e3 {
+                return (None, k);
+            }
+            if dxi.abs() + deta.abs() < 1e-14 && fx.abs() + fy.abs() <= 1e-13 * scale.max(1e-300) {
+                return (Some((xi, eta)), k);
+            }
+        }
+        let fx = bilinear(q, xi, eta, |c| c.0) - tx;
+        let fy = bilinear(q, xi, eta, |c| c.1) - ty;
+        let ok = fx.abs() + fy.abs() <= 1e-10 * scale.max(1e-300);
+        (ok.then_some((xi, eta)), NEWTON_STEPS)
+    }
+
+    /// Reading the end of a cycle off the states seen gives the bits of
+    /// taking every step, on cells from coarse to very fine (where most
+    /// iterations never pass the tight test), distorted, for targets inside
+    /// and outside, from the parallelogram start and from the centre.
+    #[test]
+    fn newton_shortcut_matches_every_step_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let (mut cases, mut all_steps, mut found) = (0, 0, 0);
+        for d in [0.5, 1.0 / 64.0, 1.0 / 256.0, 1.0 / 1024.0, 1.0 / 8192.0] {
+            for _ in 0..4000 {
+                let (x0, y0) = (rng.gen_range(-3.0..3.0), rng.gen_range(-3.0..3.0));
+                let distort = rng.gen_range(0.0..0.35) * d;
+                let mut jitter = || rng.gen_range(-1.0..1.0) * distort;
+                let q: Quad = [
+                    (x0 + jitter(), y0 + jitter(), 0.0),
+                    (x0 + d + jitter(), y0 + jitter(), 0.0),
+                    (x0 + d + jitter(), y0 + d + jitter(), 0.0),
+                    (x0 + jitter(), y0 + d + jitter(), 0.0),
+                ];
+                let (tx, ty) = (
+                    x0 + rng.gen_range(-0.3..1.3) * d,
+                    y0 + rng.gen_range(-0.3..1.3) * d,
+                );
+                for start in [
+                    (0.5, 0.5),
+                    (rng.gen_range(0.0..1.0), rng.gen_range(0.0..1.0)),
+                ] {
+                    let (want, steps) = inverse_bilinear_all_steps(&q, tx, ty, start);
+                    let got = inverse_bilinear(&q, tx, ty, start);
+                    let bits = |r: Option<(f64, f64)>| r.map(|(a, b)| (a.to_bits(), b.to_bits()));
+                    assert_eq!(bits(got), bits(want), "{q:?} ({tx}, {ty}) from {start:?}");
+                    cases += 1;
+                    all_steps += usize::from(steps == NEWTON_STEPS);
+                    found += usize::from(want.is_some());
+                }
+            }
+        }
+        // The shortcut was exercised, and most targets were found.
+        assert!(
+            all_steps > cases / 10,
+            "{all_steps} of {cases} took every step"
+        );
+        assert!(found > cases * 9 / 10, "{found} of {cases} found");
     }
 }
