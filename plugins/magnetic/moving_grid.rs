@@ -526,29 +526,48 @@ fn interpolate(
 
 /// Smallest corner sine, longest edge (in cells) and smallest corner area
 /// (in cells) over all quadrilaterals; a fold gives a sine ≤ 0.
+///
+/// Each quadrilateral's edges are the bottom and top edges of its row and
+/// the sides it shares with its neighbours: a row computes one side per
+/// quadrilateral (the last one's right side is the next one's left) and
+/// its bottom and top edges, with the bits of the quadrilateral's own
+/// corner differences (a reversed edge is the exact negation). The corner
+/// area divides by the cell area once, at the end: the division is monotonic,
+/// so the smallest quotient is the quotient of the smallest cross product.
 fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
     let (ax, ay) = (m.ax, m.ay);
     // Edges are measured in units of `d`: about one, so the plain square
     // root below neither overflows nor underflows, whatever the units.
     let s = 1.0 / d;
     let cell = ax.d * s * (ay.d * s);
-    (0..ay.quads())
+    // Marker (a, b) as the quadrilaterals see it (periodic offsets added).
+    let at = |a: i64, b: i64| {
+        let ((i, ox), (j, oy)) = (ax.resolve(a), ay.resolve(b));
+        let k = j * ax.count + i;
+        (m.x[k] + ox, m.y[k] + oy)
+    };
+    // The edge from p to n, in cells, and its length.
+    let edge = |p: (f64, f64), n: (f64, f64)| {
+        let e = ((n.0 - p.0) * s, (n.1 - p.1) * s);
+        (e, (e.0 * e.0 + e.1 * e.1).sqrt())
+    };
+    let neg = |((x, y), l): ((f64, f64), f64)| ((-x, -y), l);
+    let (smin, lmax, cmin) = (0..ay.quads() as i64)
         .into_par_iter()
         .map(|b| {
-            let (mut smin, mut lmax, mut amin) = (1.0f64, 0.0f64, f64::INFINITY);
-            for a in 0..ax.quads() {
-                let q = m.quad(a as i64, b as i64, [0.0, 0.0]);
-                // Edge c runs from corner c to corner c + 1; corner c sits
-                // between edges c and c - 1 (the reverse of edge c - 1).
-                let e: [(f64, f64); 4] = std::array::from_fn(|c| {
-                    let (p, n) = (q[c], q[(c + 1) % 4]);
-                    ((n.0 - p.0) * s, (n.1 - p.1) * s)
-                });
-                let len = e.map(|(x, y)| (x * x + y * y).sqrt());
+            let (mut smin, mut lmax, mut cmin) = (1.0f64, 0.0f64, f64::INFINITY);
+            let (mut p0, mut p1) = (at(0, b), at(0, b + 1));
+            let mut left = edge(p0, p1);
+            for a in 0..ax.quads() as i64 {
+                let (n0, n1) = (at(a + 1, b), at(a + 1, b + 1));
+                let right = edge(n0, n1);
+                // Edge c runs from corner c to corner c + 1, counter-clockwise
+                // from (0, 0); corner c sits between edges c and c - 1 (the
+                // reverse of edge c - 1).
+                let sides = [edge(p0, n0), right, neg(edge(p1, n1)), neg(left)];
                 for c in 0..4 {
-                    let e1 = e[c];
-                    let e2 = e[(c + 3) % 4];
-                    let (l1, l2) = (len[c], len[(c + 3) % 4]);
+                    let (e1, l1) = sides[c];
+                    let (e2, l2) = sides[(c + 3) % 4];
                     // e1 × (−e2).
                     let cross = e1.1 * e2.0 - e1.0 * e2.1;
                     smin = smin.min(if l1 * l2 > 0.0 {
@@ -557,15 +576,17 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
                         -1.0
                     });
                     lmax = lmax.max(l1);
-                    amin = amin.min(cross / cell);
+                    cmin = cmin.min(cross);
                 }
+                (p0, p1, left) = (n0, n1, right);
             }
-            (smin, lmax, amin)
+            (smin, lmax, cmin)
         })
         .reduce(
             || (1.0, 0.0, f64::INFINITY),
             |a, b| (a.0.min(b.0), a.1.max(b.1), a.2.min(b.2)),
-        )
+        );
+    (smin, lmax, cmin / cell)
 }
 
 #[derive(Debug)]
@@ -920,5 +941,82 @@ mod tests {
             "{all_steps} of {cases} took every step"
         );
         assert!(found > cases * 9 / 10, "{found} of {cases} found");
+    }
+
+    /// The shared-edge distortion gives the per-quadrilateral measures
+    /// exactly (as numbers, which is all the remap compares), on periodic
+    /// and walled marker grids moved at random, folds included.
+    #[test]
+    fn distortion_matches_the_per_quadrilateral_measures() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        for (bx, by) in [
+            (Boundary::Periodic, Boundary::Periodic),
+            (Boundary::Wall, Boundary::Periodic),
+            (Boundary::Wall, Boundary::Wall),
+        ] {
+            for amp in [0.0, 0.05, 0.3, 0.9] {
+                let grid = Grid::new(
+                    Axis::new(13, -1.0, 1.0, bx, bx),
+                    Axis::new(9, 0.0, 0.7, by, by),
+                );
+                let mut m = Markers::at_nodes(&grid, |_, _| 0.0);
+                for k in 0..m.x.len() {
+                    // A smooth drift (wrapping the periodic sides) and noise.
+                    m.x[k] += 0.37 + amp * grid.x.d * rng.gen_range(-1.0..1.0);
+                    m.y[k] += -0.21 * m.x[k] + amp * grid.y.d * rng.gen_range(-1.0..1.0);
+                }
+                let d = grid.x.d.min(grid.y.d);
+                let (got, want) = (distortion(&m, d), distortion_per_quad(&m, d));
+                assert_eq!(got, want, "{bx:?} {by:?} amplitude {amp}");
+                if amp == 0.9 {
+                    assert!(got.0 <= 0.0, "noise of 0.9 cells folds some quadrilateral");
+                }
+            }
+        }
+    }
+
+    /// The distortion measures as they were computed before the edges were
+    /// shared: four edges and four quotients per quadrilateral.
+    fn distortion_per_quad(m: &Markers, d: f64) -> (f64, f64, f64) {
+        let (ax, ay) = (m.ax, m.ay);
+        // Edges are measured in units of `d`: about one, so the plain square
+        // root below neither overflows nor underflows, whatever the units.
+        let s = 1.0 / d;
+        let cell = ax.d * s * (ay.d * s);
+        (0..ay.quads())
+            .into_par_iter()
+            .map(|b| {
+                let (mut smin, mut lmax, mut amin) = (1.0f64, 0.0f64, f64::INFINITY);
+                for a in 0..ax.quads() {
+                    let q = m.quad(a as i64, b as i64, [0.0, 0.0]);
+                    // Edge c runs from corner c to corner c + 1; corner c sits
+                    // between edges c and c - 1 (the reverse of edge c - 1).
+                    let e: [(f64, f64); 4] = std::array::from_fn(|c| {
+                        let (p, n) = (q[c], q[(c + 1) % 4]);
+                        ((n.0 - p.0) * s, (n.1 - p.1) * s)
+                    });
+                    let len = e.map(|(x, y)| (x * x + y * y).sqrt());
+                    for c in 0..4 {
+                        let e1 = e[c];
+                        let e2 = e[(c + 3) % 4];
+                        let (l1, l2) = (len[c], len[(c + 3) % 4]);
+                        // e1 × (−e2).
+                        let cross = e1.1 * e2.0 - e1.0 * e2.1;
+                        smin = smin.min(if l1 * l2 > 0.0 {
+                            cross / (l1 * l2)
+                        } else {
+                            -1.0
+                        });
+                        lmax = lmax.max(l1);
+                        amin = amin.min(cross / cell);
+                    }
+                }
+                (smin, lmax, amin)
+            })
+            .reduce(
+                || (1.0, 0.0, f64::INFINITY),
+                |a, b| (a.0.min(b.0), a.1.max(b.1), a.2.min(b.2)),
+            )
     }
 }
