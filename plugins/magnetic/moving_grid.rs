@@ -312,6 +312,11 @@ fn bilinear(q: &Quad, xi: f64, eta: f64, f: impl Fn(&(f64, f64, f64)) -> f64) ->
 /// Newton steps before [`inverse_bilinear`] settles for a looser residual.
 const NEWTON_STEPS: usize = 20;
 
+/// Longest cycle of Newton iterates [`inverse_bilinear`] looks for (the
+/// cycles met on a 256² Orszag–Tang grid: nine in ten of period 2 to 4);
+/// longer ones take every step.
+const CYCLE: usize = 4;
+
 /// `(ξ, η)` with `x(ξ, η) = (tx, ty)` by Newton's method from `start`
 /// (`None`: singular or no convergence).
 ///
@@ -319,15 +324,16 @@ const NEWTON_STEPS: usize = 20;
 /// residual denies on fine grids (there `Δξ` is the residual over a cell
 /// width): a quarter of the nodes of a 256² grid never pass it, and their
 /// iterates hop among a few neighbouring values. Each iterate is a function
-/// of the one before, so once one repeats an earlier one the iteration
-/// cycles through states that have all failed the tests already; the state
-/// after all [`NEWTON_STEPS`] is then read off the cycle, bit for bit what
-/// taking the remaining steps would give.
+/// of the one before, so once one repeats one of the last [`CYCLE`] the
+/// iteration cycles through states that have all failed the tests already;
+/// the state after all [`NEWTON_STEPS`] is then read off the cycle, bit for
+/// bit what taking the remaining steps would give.
 fn inverse_bilinear(q: &Quad, tx: f64, ty: f64, start: (f64, f64)) -> Option<(f64, f64)> {
     let (mut xi, mut eta) = start;
     let scale = (q[2].0 - q[0].0).abs() + (q[2].1 - q[0].1).abs() + (q[1].0 - q[3].0).abs();
-    // Iterates by their bits (a signed zero is its own state).
-    let mut seen = [(0u64, 0u64); NEWTON_STEPS + 1];
+    // The last iterates by their bits (a signed zero is its own state),
+    // iterate k at k % (CYCLE + 1).
+    let mut seen = [(0u64, 0u64); CYCLE + 1];
     seen[0] = (xi.to_bits(), eta.to_bits());
     for k in 1..=NEWTON_STEPS {
         let fx = bilinear(q, xi, eta, |c| c.0) - tx;
@@ -352,11 +358,12 @@ fn inverse_bilinear(q: &Quad, tx: f64, ty: f64, start: (f64, f64)) -> Option<(f6
             return Some((xi, eta));
         }
         let now = (xi.to_bits(), eta.to_bits());
-        seen[k] = now;
-        if let Some(p) = (1..=k).find(|&p| seen[k - p] == now) {
+        let at = |i: usize| i % (CYCLE + 1);
+        seen[at(k)] = now;
+        if let Some(p) = (1..=k.min(CYCLE)).find(|&p| seen[at(k - p)] == now) {
             // State k is state k - p: state n ≥ k - p is state
-            // k - p + (n - k) mod p.
-            let (x, e) = seen[k - p + (NEWTON_STEPS - k) % p];
+            // k - p + (n - k) mod p, one of the last p.
+            let (x, e) = seen[at(k - p + (NEWTON_STEPS - k) % p)];
             (xi, eta) = (f64::from_bits(x), f64::from_bits(e));
             break;
         }
