@@ -312,8 +312,8 @@ fn bilinear(q: &Quad, xi: f64, eta: f64, f: impl Fn(&(f64, f64, f64)) -> f64) ->
 /// Newton steps before [`inverse_bilinear`] settles for a looser residual.
 const NEWTON_STEPS: usize = 20;
 
-/// Longest cycle of Newton iterates [`inverse_bilinear`] looks for (the
-/// cycles met on a 256² Orszag–Tang grid: nine in ten of period 2 to 4);
+/// Longest cycle of Newton iterates [`inverse_bilinear`] looks for (of the
+/// cycles met on a 256² Orszag–Tang grid, 96% have period 2 to 4);
 /// longer ones take every step.
 const CYCLE: usize = 4;
 
