@@ -537,8 +537,9 @@ fn interpolate(
 /// Each quadrilateral's edges are the bottom and top edges of its row and
 /// the sides it shares with its neighbours: a row computes one side per
 /// quadrilateral (the last one's right side is the next one's left) and
-/// its bottom and top edges, with the bits of the quadrilateral's own
-/// corner differences (a reversed edge is the exact negation). The corner
+/// its bottom and top edges, with the values of the quadrilateral's own
+/// corner differences (a reversed edge is the exact negation; only a zero
+/// difference can change its sign, which no comparison sees). The corner
 /// area divides by the cell area once, at the end: the division is monotonic,
 /// so the smallest quotient is the quotient of the smallest cross product.
 fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
@@ -867,15 +868,21 @@ mod tests {
     }
 
     /// The Newton inverse as it was before it read the rest of a cycle off
-    /// the states seen: every step taken. Returns the answer and the steps.
+    /// the states seen: every step taken. Returns the answer and whether an
+    /// iterate repeated one of the last [`CYCLE`] (where the shortcut takes
+    /// over).
     fn inverse_bilinear_all_steps(
         q: &Quad,
         tx: f64,
         ty: f64,
         start: (f64, f64),
-    ) -> (Option<(f64, f64)>, usize) {
+    ) -> (Option<(f64, f64)>, bool) {
         let (mut xi, mut eta) = start;
         let scale = (q[2].0 - q[0].0).abs() + (q[2].1 - q[0].1).abs() + (q[1].0 - q[3].0).abs();
+        // Whether an iterate repeated one of the last CYCLE before the end:
+        // where the shortcut takes over.
+        let mut states = vec![(xi.to_bits(), eta.to_bits())];
+        let mut cycled = false;
         for k in 1..=NEWTON_STEPS {
             let fx = bilinear(q, xi, eta, |c| c.0) - tx;
             let fy = bilinear(q, xi, eta, |c| c.1) - ty;
@@ -885,34 +892,37 @@ mod tests {
             let yb = (q[3].1 - q[0].1) * (1.0 - xi) + (q[2].1 - q[1].1) * xi;
             let det = xa * yb - xb * ya;
             if det.abs() <= 1e-300 || !det.is_finite() {
-                return (None, k);
+                return (None, cycled);
             }
             let dxi = (fx * yb - fy * xb) / det;
             let deta = (fy * xa - fx * ya) / det;
             xi -= dxi;
             eta -= deta;
             if !(xi.is_finite() && eta.is_finite()) || xi.abs() > 1e3 || eta.abs() > 1e3 {
-                return (None, k);
+                return (None, cycled);
             }
             if dxi.abs() + deta.abs() < 1e-14 && fx.abs() + fy.abs() <= 1e-13 * scale.max(1e-300) {
-                return (Some((xi, eta)), k);
+                return (Some((xi, eta)), cycled);
             }
+            let now = (xi.to_bits(), eta.to_bits());
+            cycled |= (1..=k.min(CYCLE)).any(|p| states[k - p] == now);
+            states.push(now);
         }
         let fx = bilinear(q, xi, eta, |c| c.0) - tx;
         let fy = bilinear(q, xi, eta, |c| c.1) - ty;
         let ok = fx.abs() + fy.abs() <= 1e-10 * scale.max(1e-300);
-        (ok.then_some((xi, eta)), NEWTON_STEPS)
+        (ok.then_some((xi, eta)), cycled)
     }
 
     /// Reading the end of a cycle off the states seen gives the bits of
     /// taking every step, on cells from coarse to very fine (where most
     /// iterations never pass the tight test), distorted, for targets inside
-    /// and outside, from the parallelogram start and from the centre.
+    /// and outside, from the centre and from a random point of the cell.
     #[test]
     fn newton_shortcut_matches_every_step_bit_for_bit() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
-        let (mut cases, mut all_steps, mut found) = (0, 0, 0);
+        let (mut cases, mut shortcut, mut found) = (0, 0, 0);
         for d in [0.5, 1.0 / 64.0, 1.0 / 256.0, 1.0 / 1024.0, 1.0 / 8192.0] {
             for _ in 0..4000 {
                 let (x0, y0) = (rng.gen_range(-3.0..3.0), rng.gen_range(-3.0..3.0));
@@ -932,20 +942,21 @@ mod tests {
                     (0.5, 0.5),
                     (rng.gen_range(0.0..1.0), rng.gen_range(0.0..1.0)),
                 ] {
-                    let (want, steps) = inverse_bilinear_all_steps(&q, tx, ty, start);
+                    let (want, cycled) = inverse_bilinear_all_steps(&q, tx, ty, start);
                     let got = inverse_bilinear(&q, tx, ty, start);
                     let bits = |r: Option<(f64, f64)>| r.map(|(a, b)| (a.to_bits(), b.to_bits()));
                     assert_eq!(bits(got), bits(want), "{q:?} ({tx}, {ty}) from {start:?}");
                     cases += 1;
-                    all_steps += usize::from(steps == NEWTON_STEPS);
+                    shortcut += usize::from(cycled);
                     found += usize::from(want.is_some());
                 }
             }
         }
-        // The shortcut was exercised, and most targets were found.
+        // The shortcut took over in a good share of the cases, and most
+        // targets were found.
         assert!(
-            all_steps > cases / 10,
-            "{all_steps} of {cases} took every step"
+            shortcut > cases / 10,
+            "the shortcut took over in {shortcut} of {cases}"
         );
         assert!(found > cases * 9 / 10, "{found} of {cases} found");
     }
@@ -960,6 +971,7 @@ mod tests {
         for (bx, by) in [
             (Boundary::Periodic, Boundary::Periodic),
             (Boundary::Wall, Boundary::Periodic),
+            (Boundary::Periodic, Boundary::Wall),
             (Boundary::Wall, Boundary::Wall),
         ] {
             for amp in [0.0, 0.05, 0.3, 0.9] {
