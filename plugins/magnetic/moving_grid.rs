@@ -280,16 +280,25 @@ impl Markers {
         m
     }
 
+    /// The marker of a resolved column `(i, ox)` and row `(j, oy)`
+    /// ([`MarkerAxis::resolve`]): its storage index, and its position as
+    /// the quadrilaterals see it (periodic offsets added).
+    #[inline(always)]
+    fn marker(&self, (i, ox): (usize, f64), (j, oy): (usize, f64)) -> (usize, (f64, f64)) {
+        let k = j * self.ax.count + i;
+        (k, (self.x[k] + ox, self.y[k] + oy))
+    }
+
     /// Corners of quadrilateral `(a, b)` with their periodic part `Ā`.
     #[inline(always)]
     fn quad(&self, a: i64, b: i64, mean: [f64; 2]) -> Quad {
         // Each of the two columns and two rows resolved once.
         let [c0, c1] = [a, a + 1].map(|a| self.ax.resolve(a));
         let [r0, r1] = [b, b + 1].map(|b| self.ay.resolve(b));
-        let corner = |(i, ox): (usize, f64), (j, oy): (usize, f64)| {
-            let k = j * self.ax.count + i;
-            let (x, y) = (self.x[k], self.y[k]);
-            (x + ox, y + oy, self.a[k] - mean[0] * y + mean[1] * x)
+        let corner = |c, r| {
+            let (k, (x, y)) = self.marker(c, r);
+            // Ā from the stored (unshifted) position.
+            (x, y, self.a[k] - mean[0] * self.y[k] + mean[1] * self.x[k])
         };
         [
             corner(c0, r0),
@@ -548,12 +557,8 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
     // root below neither overflows nor underflows, whatever the units.
     let s = 1.0 / d;
     let cell = ax.d * s * (ay.d * s);
-    // Marker (a, b) as the quadrilaterals see it (periodic offsets added).
-    let at = |a: i64, b: i64| {
-        let ((i, ox), (j, oy)) = (ax.resolve(a), ay.resolve(b));
-        let k = j * ax.count + i;
-        (m.x[k] + ox, m.y[k] + oy)
-    };
+    // Marker (a, b) as the quadrilaterals see it.
+    let at = |a: i64, b: i64| m.marker(ax.resolve(a), ay.resolve(b)).1;
     // The edge from p to n, in cells, and its length.
     let edge = |p: (f64, f64), n: (f64, f64)| {
         let e = ((n.0 - p.0) * s, (n.1 - p.1) * s);
