@@ -54,7 +54,11 @@ pub trait GridSolver: Send + Sync + Debug {
 pub trait GridSolverRuntime: Send + Sync + Debug {
     /// Largest stable time step for the projected state (reads node velocities,
     /// cell density and pressure, and the magnetic field when present). Returns
-    /// the step and the storage index of the cell that limits it.
+    /// the step and the storage index of the cell that limits it. The cycle
+    /// calls it before every [`GridSolverRuntime::advance`], for the same
+    /// state, so a solver may keep work for the advance that does not
+    /// depend on the step (the explicit solver keeps `∇·uⁿ` and the viscous
+    /// pressure).
     fn stable_dt(&mut self, grid: &Grid, state: &GridState, gamma: f64, cfl: f64) -> (f64, usize);
     /// Advances the grid over `dt`: reads `node_u/v`, `node_mass`, `cell_*`,
     /// `rho`, `p` (and `magnetic`), writes the Lagrangian velocities

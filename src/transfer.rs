@@ -23,6 +23,7 @@ use crate::grid::{Grid, Stagger};
 use rayon::prelude::*;
 use std::fmt::Debug;
 use std::marker::PhantomData;
+use std::ops::Range;
 
 /// Particles per deposit chunk.
 pub const CHUNK: usize = 8192;
@@ -783,20 +784,32 @@ fn interleave<'a>(fields: &[&[f64]], l: usize, il: &'a mut Vec<f64>) -> &'a [f64
         .enumerate()
         .for_each(|(c, block)| {
             let points = c * POINTS..c * POINTS + block.len() / l;
-            // Field by field: one strided copy each, then zeros in the
-            // lanes past the fields.
-            for (q, f) in fields.iter().enumerate() {
-                for (point, v) in block.chunks_exact_mut(l).zip(&f[points.clone()]) {
-                    point[q] = *v;
-                }
-            }
-            for q in fields.len()..l {
-                for point in block.chunks_exact_mut(l) {
-                    point[q] = 0.0;
-                }
+            match l {
+                2 => interleave_block::<2>(fields, points, block),
+                4 => interleave_block::<4>(fields, points, block),
+                6 => interleave_block::<6>(fields, points, block),
+                8 => interleave_block::<8>(fields, points, block),
+                _ => unreachable!("lane groups of two or four, at most BATCH lanes"),
             }
         });
     il
+}
+
+/// One block of [`interleave`]: point by point, so that each cache line
+/// of the copy is written whole, at once (a field at a time, every line
+/// was visited once per field, from the second level of cache).
+#[inline(always)]
+fn interleave_block<const L: usize>(fields: &[&[f64]], points: Range<usize>, block: &mut [f64]) {
+    let mut cols = [&[][..]; L];
+    for (c, f) in cols.iter_mut().zip(fields) {
+        *c = &f[points.clone()];
+    }
+    let nq = fields.len();
+    for (p, point) in block.chunks_exact_mut(L).enumerate() {
+        for q in 0..L {
+            point[q] = if q < nq { cols[q][p] } else { 0.0 };
+        }
+    }
 }
 
 /// Values per cache line (64 bytes, the line of current x86_64 and

@@ -25,8 +25,10 @@
 //!
 //! The viscosity is compression-only over the whole step: a cell given
 //! `q > 0` by `D(uⁿ) < 0` whose time-centred divergence comes out expanding
-//! (the flow turned within the step) drops `q` and the nodes are updated
-//! again, once; every such cell-step is counted
+//! (the flow turned within the step) drops `q`, and the nodes around such
+//! cells and the cells around those nodes are updated again, once (exactly
+//! what updating all again gives, with less work); every such cell-step is
+//! counted
 //! (`health.solver.viscosity_dropped_cell_steps`). Otherwise `q`'s work there
 //! is negative and can exceed the internal energy of the cell's particles.
 //!
@@ -122,21 +124,30 @@ impl GridSolver for ExplicitLagrangian {
                 "use 0 (off) or e.g. 0.25",
             ));
         }
-        Ok(Box::new(ExplicitRuntime {
+        Ok(Box::new(self.runtime(ctx)))
+    }
+}
+
+impl ExplicitLagrangian {
+    /// The runtime of validated options.
+    fn runtime(&self, ctx: &BuildContext) -> ExplicitRuntime {
+        ExplicitRuntime {
             impulse_x: ctx.grid.field(Stagger::Node),
             impulse_y: ctx.grid.field(Stagger::Node),
             node_mass_floor: self.node_mass_floor,
             limiter_uses: 0,
-            visc: v,
             pressure: self.pressure,
             gamma: ctx.gamma,
             ptot: ctx.grid.field(Stagger::Cell),
             pcell: ctx.grid.field(Stagger::Cell),
             div: ctx.grid.field(Stagger::Cell),
             speed: ctx.grid.field(Stagger::Node),
+            turned: ctx.grid.field(Stagger::Cell),
+            redone: ctx.grid.field(Stagger::Node),
             maxwell: None,
             viscosity_dropped: 0,
-        }))
+            visc: self.viscosity,
+        }
     }
 }
 
@@ -165,6 +176,10 @@ struct ExplicitRuntime {
     div: Vec<f64>,
     /// `|uⁿ|` per node (each node is a corner of four cells).
     speed: Vec<f64>,
+    /// 1 where a cell dropped its viscosity this step, else 0.
+    turned: Vec<f64>,
+    /// 1 where the corrector updated a node again, else 0.
+    redone: Vec<f64>,
     /// Maxwell stress `ΔV (B_x² − B_y²)/2` and `ΔV B_x B_y` per cell
     /// (allocated on the first magnetic step).
     maxwell: Option<(Vec<f64>, Vec<f64>)>,
@@ -181,26 +196,6 @@ fn divergence(u: &[f64], v: &[f64], nxn: usize, i: usize, j: usize, hx: f64, hy:
     let n01 = n00 + nxn;
     let n11 = n01 + 1;
     hx * (u[n10] + u[n11] - u[n00] - u[n01]) + hy * (v[n01] + v[n11] - v[n00] - v[n10])
-}
-
-impl ExplicitRuntime {
-    /// Cell divergence of the node field `(u, v)` into `out` (canonical cells; ghosts filled).
-    fn cell_divergence(grid: &Grid, u: &[f64], v: &[f64], out: &mut [f64]) {
-        let nxc = grid.x.len(Stagger::Cell);
-        let nxn = grid.x.len(Stagger::Node);
-        let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
-        let cx = grid.x.canonical(Stagger::Cell);
-        let cy = grid.y.canonical(Stagger::Cell);
-        out.par_chunks_mut(nxc).enumerate().for_each(|(j, row)| {
-            if !cy.contains(&j) {
-                return;
-            }
-            for i in cx.clone() {
-                row[i] = divergence(u, v, nxn, i, j, hx, hy);
-            }
-        });
-        grid.fill(Stagger::Cell, out, None);
-    }
 }
 
 impl GridSolverRuntime for ExplicitRuntime {
@@ -248,14 +243,14 @@ impl GridSolverRuntime for ExplicitRuntime {
     }
 
     fn stable_dt(&mut self, grid: &Grid, s: &GridState, gamma: f64, cfl: f64) -> (f64, usize) {
-        Self::cell_divergence(grid, &s.node_u, &s.node_v, &mut self.div);
         let nxc = grid.x.len(Stagger::Cell);
         let nxn = grid.x.len(Stagger::Node);
         let l = grid.x.d.min(grid.y.d);
-        let visc = self.visc;
+        let area = grid.cell_area();
+        let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
+        let (visc, pressure, gas) = (self.visc, self.pressure, self.gamma);
         let cx = grid.x.canonical(Stagger::Cell);
         let cy = grid.y.canonical(Stagger::Cell);
-        let div = &self.div;
         self.speed.resize(s.node_u.len(), 0.0);
         self.speed
             .par_chunks_mut(nxn)
@@ -266,14 +261,54 @@ impl GridSolverRuntime for ExplicitRuntime {
                 }
             });
         let node_speed = &self.speed;
-        let (speed, at) = cy
-            .into_par_iter()
-            .map(|j| {
+        let (u, v) = (&s.node_u, &s.node_v);
+        // One pass over the cells: the divergence of uⁿ, the viscous
+        // pressure that `advance` applies (neither depends on Δt) and the
+        // signal speed.
+        let (speed, at) = self
+            .div
+            .par_chunks_mut(nxc)
+            .zip(
+                self.ptot
+                    .par_chunks_mut(nxc)
+                    .zip(self.pcell.par_chunks_mut(nxc)),
+            )
+            .enumerate()
+            .map(|(j, (drow, (trow, prow)))| {
+                if !cy.contains(&j) {
+                    // Ghost rows are filled below; this is the reduction's identity.
+                    return (0.0, 0);
+                }
                 let mut best = (0.0f64, j * nxc + cx.start);
+                // Until the row's first non-finite speed, which is kept.
+                let mut open = true;
                 for i in cx.clone() {
                     let k = j * nxc + i;
+                    let d = divergence(u, v, nxn, i, j, hx, hy);
+                    drow[i] = d;
+                    // `ptot` holds (p + q) ΔV and `pcell` the pressure of the work.
+                    let (p, rho) = match pressure {
+                        PressureFrom::Density => (s.p[k], s.rho[k]),
+                        PressureFrom::Energy => {
+                            ((gas - 1.0) * s.cell_energy[k] / area, s.cell_mass[k] / area)
+                        }
+                    };
+                    let mut q = 0.0;
+                    if d < 0.0 && rho > 0.0 {
+                        // The sound speed, also in a magnetic scene: a
+                        // linear term with the fast speed makes q far
+                        // exceed p where β is low, and where the flow turns
+                        // within a step its (negative) work then takes more
+                        // internal energy than the particles hold
+                        // (Orszag–Tang at 256² failed so, docs/mhd.md).
+                        let cs = (gas * p.max(0.0) / rho).sqrt();
+                        q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
+                    }
+                    prow[i] = p;
+                    trow[i] = (p + q) * area;
+
                     let rho = s.rho[k];
-                    if rho <= 0.0 {
+                    if !open || rho <= 0.0 {
                         continue;
                     }
                     let mut c2 = gamma * s.p[k].max(0.0) / rho;
@@ -286,7 +321,6 @@ impl GridSolverRuntime for ExplicitRuntime {
                     for n in [n00, n00 + 1, n00 + nxn, n00 + nxn + 1] {
                         umax = umax.max(node_speed[n]);
                     }
-                    let d = div[k];
                     let q = if d < 0.0 {
                         2.0 * (visc.linear * cs + visc.quadratic * l * d.abs())
                     } else {
@@ -295,9 +329,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                     let sig = umax + cs + q;
                     if sig > best.0 || !sig.is_finite() {
                         best = (sig, k);
-                        if !sig.is_finite() {
-                            break;
-                        }
+                        open = sig.is_finite();
                     }
                 }
                 best
@@ -317,6 +349,9 @@ impl GridSolverRuntime for ExplicitRuntime {
                     }
                 },
             );
+        for f in [&mut self.div, &mut self.ptot, &mut self.pcell] {
+            grid.fill(Stagger::Cell, f, None);
+        }
         if speed > 0.0 || !speed.is_finite() {
             (cfl * l / speed, at)
         } else {
@@ -327,46 +362,11 @@ impl GridSolverRuntime for ExplicitRuntime {
     fn advance(&mut self, grid: &Grid, s: &mut GridState, dt: f64) {
         let nxc = grid.x.len(Stagger::Cell);
         let nxn = grid.x.len(Stagger::Node);
-        let l = grid.x.d.min(grid.y.d);
         let area = grid.cell_area();
-        let visc = self.visc;
-        let gamma = self.gamma;
-        let pressure = self.pressure;
-        let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
 
-        // Viscous pressure from the divergence of uⁿ (computed by stable_dt);
-        // `ptot` holds (p + q) ΔV and `pcell` the pressure of the work.
-        let div = &self.div;
-        self.ptot
-            .par_chunks_mut(nxc)
-            .zip(self.pcell.par_chunks_mut(nxc))
-            .enumerate()
-            .for_each(|(j, (row, prow))| {
-                for (i, (pt, pc)) in row.iter_mut().zip(prow.iter_mut()).enumerate() {
-                    let k = j * nxc + i;
-                    let (p, rho) = match pressure {
-                        PressureFrom::Density => (s.p[k], s.rho[k]),
-                        PressureFrom::Energy => (
-                            (gamma - 1.0) * s.cell_energy[k] / area,
-                            s.cell_mass[k] / area,
-                        ),
-                    };
-                    let d = div[k];
-                    let mut q = 0.0;
-                    if d < 0.0 && rho > 0.0 {
-                        // The sound speed, also in a magnetic scene: a
-                        // linear term with the fast speed makes q far
-                        // exceed p where β is low, and where the flow turns
-                        // within a step its (negative) work then takes more
-                        // internal energy than the particles hold
-                        // (Orszag–Tang at 256² failed so, docs/mhd.md).
-                        let cs = (gamma * p.max(0.0) / rho).sqrt();
-                        q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
-                    }
-                    *pc = p;
-                    *pt = (p + q) * area;
-                }
-            });
+        // The viscous pressure `ptot` (and `pcell`, the pressure of the
+        // work) and D(uⁿ) `div` come from stable_dt, for the same state.
+
         // Lorentz force as the divergence of the Maxwell stress
         // T = B B − |B|²/2 I, with the same node operator as the pressure
         // force: momentum is conserved exactly.
@@ -382,193 +382,380 @@ impl GridSolverRuntime for ExplicitRuntime {
                     *xy = area * b.x[k] * b.y[k];
                 });
         }
-        let maxwell = if s.magnetic.is_some() {
-            self.maxwell.as_ref()
-        } else {
-            None
-        };
+        let cxc = grid.x.canonical(Stagger::Cell);
+        let cyc = grid.y.canonical(Stagger::Cell);
 
-        // Compression-only viscosity, kept so over the step: where the
-        // time-centred divergence of a cell with q > 0 comes out expanding
-        // (the flow turned within the step), q's work would be negative and
-        // can take more internal energy than the cell's particles hold
-        // (Orszag–Tang at 256²). Such cells drop q and the nodes are updated
-        // again (one corrector pass); force and work stay adjoint.
-        let mut last_uses = 0u64;
-        for pass in 0..2 {
-            let ptot = &self.ptot;
-            // Node momentum: u^L = uⁿ + Δt F/m, F = −w G((p + q) V).
-            let cxn = grid.x.canonical(Stagger::Node);
-            let cyn = grid.y.canonical(Stagger::Node);
-            let (ax, ay) = (&grid.x, &grid.y);
-            let (mass, u, v) = (&s.node_mass, &s.node_u, &s.node_v);
-            let cell_mass = &s.cell_mass;
-            let floor = self.node_mass_floor;
-            let uses: u64 = s
-                .node_ul
-                .par_chunks_mut(nxn)
-                .zip(s.node_vl.par_chunks_mut(nxn))
-                .zip(
-                    self.impulse_x
-                        .par_chunks_mut(nxn)
-                        .zip(self.impulse_y.par_chunks_mut(nxn)),
+        // Node momentum: u^L = uⁿ + Δt F/m, F = −w G((p + q) V), and its
+        // increment Δu = u^L − uⁿ, every node.
+        let maxwell = self.maxwell.as_ref().filter(|_| s.magnetic.is_some());
+        let floor = self.node_mass_floor;
+        // (A macro: the corrector does the same with `ptot` changed, on
+        // the nodes beside the cells `marks` marks.)
+        macro_rules! update_nodes {
+            ($marks:expr) => {
+                NodeForce {
+                    grid,
+                    ptot: &self.ptot,
+                    maxwell,
+                    mass: &s.node_mass,
+                    cell_mass: &s.cell_mass,
+                    u: &s.node_u,
+                    v: &s.node_v,
+                    floor,
+                    dt,
+                }
+                .update(
+                    NodeRows {
+                        ul: &mut s.node_ul,
+                        vl: &mut s.node_vl,
+                        du: &mut s.node_du,
+                        dv: &mut s.node_dv,
+                        ix: &mut self.impulse_x,
+                        iy: &mut self.impulse_y,
+                        heat: &mut s.node_heat,
+                        redone: &mut self.redone,
+                    },
+                    $marks,
                 )
-                .zip(s.node_heat.par_chunks_mut(nxn))
-                .enumerate()
-                .map(|(j, (((ul, vl), (ix, iy)), heat))| {
-                    let mut uses = 0u64;
-                    if !cyn.contains(&j) {
-                        return 0;
-                    }
-                    for i in cxn.clone() {
-                        let k = j * nxn + i;
-                        let m = mass[k];
-                        heat[i] = 0.0;
-                        if m <= 0.0 {
-                            ul[i] = 0.0;
-                            vl[i] = 0.0;
-                            ix[i] = 0.0;
-                            iy[i] = 0.0;
-                            continue;
-                        }
-                        let m_node = m;
-                        // Cells around node (i, j): (i-1, j-1), (i, j-1), (i-1, j), (i, j).
-                        let c11 = j * nxc + i;
-                        let c01 = c11 - 1;
-                        let c10 = c11 - nxc;
-                        let c00 = c10 - 1;
-                        let gx = hx * (ptot[c11] + ptot[c10] - ptot[c01] - ptot[c00]);
-                        let gy = hy * (ptot[c11] + ptot[c01] - ptot[c10] - ptot[c00]);
-                        let (mut lx, mut ly) = (0.0, 0.0);
-                        if let Some((xx, xy)) = maxwell {
-                            let dx = |f: &[f64]| hx * (f[c11] + f[c10] - f[c01] - f[c00]);
-                            let dy = |f: &[f64]| hy * (f[c11] + f[c01] - f[c10] - f[c00]);
-                            lx = dx(xx) + dy(xy);
-                            ly = dx(xy) - dy(xx);
-                        }
-                        let w = ax.node_weight(i) * ay.node_weight(j);
-                        let mut m = m;
-                        if floor > 0.0 {
-                            let mean = 0.25
-                                * w
-                                * (cell_mass[c00]
-                                    + cell_mass[c01]
-                                    + cell_mass[c10]
-                                    + cell_mass[c11]);
-                            if m < floor * mean {
-                                m = floor * mean;
-                                uses += 1;
-                            }
-                        }
-                        let mut a_x = w * (lx - gx) / m;
-                        let mut a_y = w * (ly - gy) / m;
-                        // The impulse of the pressure force itself (not of a
-                        // limited acceleration; the Lorentz force's work is an
-                        // exchange with the field, not with the cells).
-                        ix[i] = -dt * w * gx;
-                        iy[i] = -dt * w * gy;
-                        if ax.is_wall_node(i) {
-                            a_x = 0.0;
-                            ix[i] = 0.0;
-                        }
-                        if ay.is_wall_node(j) {
-                            a_y = 0.0;
-                            iy[i] = 0.0;
-                        }
-                        let (dux, duy) = (dt * a_x, dt * a_y);
-                        ul[i] = u[k] + dux;
-                        vl[i] = v[k] + duy;
-                        if m > m_node {
-                            // The force did work ū·F Δt = m ū·Δu, the node gained
-                            // only m_node ū·Δu: owe the rest to its particles as heat.
-                            let ubar = (u[k] + 0.5 * dux, v[k] + 0.5 * duy);
-                            heat[i] = (m - m_node) * (ubar.0 * dux + ubar.1 * duy) / m_node;
-                        }
-                    }
-                    uses
-                })
-                .sum();
-            last_uses = uses;
-            s.node_heat_active = uses > 0;
-            if s.node_heat_active {
-                grid.fill(Stagger::Node, &mut s.node_heat, None);
-            }
-            grid.fill(Stagger::Node, &mut s.node_ul, Some(0));
-            grid.fill(Stagger::Node, &mut s.node_vl, Some(1));
-            s.node_du
-                .par_chunks_mut(nxn)
-                .zip(s.node_dv.par_chunks_mut(nxn))
-                .zip(s.node_ul.par_chunks(nxn).zip(s.node_vl.par_chunks(nxn)))
-                .zip(s.node_u.par_chunks(nxn).zip(s.node_v.par_chunks(nxn)))
-                .for_each(|(((du, dv), (ul, vl)), (u, v))| {
-                    for i in 0..du.len() {
-                        du[i] = ul[i] - u[i];
-                        dv[i] = vl[i] - v[i];
-                    }
-                });
-            if pass == 1 {
-                break;
-            }
+            };
+        }
+        let uses = update_nodes!(None);
+        // The limiter's uses do not depend on the pressure: the corrector
+        // below finds the same.
+        self.limiter_uses += uses;
+        s.node_heat_active = uses > 0;
+        fill_nodes(grid, s);
+
+        // Cell work with the time-centred velocity: ΔE = −Δt ΔV (p + q) D(ū),
+        // split into its pressure and viscous parts. Compression-only
+        // viscosity, kept so over the step: where the time-centred
+        // divergence of a cell with q > 0 comes out expanding (the flow
+        // turned within the step), q's work would be negative and can take
+        // more internal energy than the cell's particles hold (Orszag–Tang
+        // at 256²). Such cells drop q (marked in `turned`) and the nodes
+        // around them are updated again (one corrector pass); force and
+        // work stay adjoint.
+        let work = CellWork {
+            grid,
+            pcell: &self.pcell,
+            div: &self.div,
+            dt,
+        };
+        let turned: u64 = {
             let (ul, vl) = (&s.node_ul, &s.node_vl);
-            let cxc = grid.x.canonical(Stagger::Cell);
-            let cyc = grid.y.canonical(Stagger::Cell);
-            let (pcell, div) = (&self.pcell, &self.div);
-            let turned: u64 = self
-                .ptot
+            self.ptot
                 .par_chunks_mut(nxc)
+                .zip(self.turned.par_chunks_mut(nxc))
+                .zip(s.cell_work_p.par_chunks_mut(nxc))
+                .zip(s.cell_work_q.par_chunks_mut(nxc))
+                .zip(s.cell_div.par_chunks_mut(nxc))
                 .enumerate()
-                .map(|(j, row)| {
+                .map(|(j, ((((row, mark), wp), wq), dv))| {
                     let mut turned = 0;
                     if !cyc.contains(&j) {
                         return turned;
                     }
                     for i in cxc.clone() {
                         let k = j * nxc + i;
-                        let q_part = row[i] - area * pcell[k];
-                        if q_part > 0.0 && div[k] + divergence(ul, vl, nxn, i, j, hx, hy) > 0.0 {
-                            row[i] = area * pcell[k];
+                        let sum = work.divergence_sum(ul, vl, i, j);
+                        let drop = row[i] - area * work.pcell[k] > 0.0 && sum > 0.0;
+                        if drop {
+                            row[i] = area * work.pcell[k];
                             turned += 1;
                         }
+                        mark[i] = if drop { 1.0 } else { 0.0 };
+                        (dv[i], wp[i], wq[i]) = work.of(k, row[i], sum);
                     }
                     turned
                 })
-                .sum();
-            if turned == 0 {
-                break;
-            }
-            grid.fill(Stagger::Cell, &mut self.ptot, None);
+                .sum()
+        };
+        if turned > 0 {
             self.viscosity_dropped += turned;
+            grid.fill(Stagger::Cell, &mut self.ptot, None);
+            grid.fill(Stagger::Cell, &mut self.turned, None);
+            // The nodes that read a dropped cell's pressure, as before.
+            update_nodes!(Some(&self.turned));
+            fill_nodes(grid, s);
+            grid.fill(Stagger::Node, &mut self.redone, None);
+            // The cells with a node updated again, with the pressure kept.
+            let (ul, vl) = (&s.node_ul, &s.node_vl);
+            let (ptot, redone) = (&self.ptot, &self.redone);
+            s.cell_work_p
+                .par_chunks_mut(nxc)
+                .zip(s.cell_work_q.par_chunks_mut(nxc))
+                .zip(s.cell_div.par_chunks_mut(nxc))
+                .enumerate()
+                .for_each(|(j, ((wp, wq), dv))| {
+                    if !cyc.contains(&j) {
+                        return;
+                    }
+                    let (below, above) = (
+                        &redone[j * nxn..(j + 1) * nxn],
+                        &redone[(j + 1) * nxn..(j + 2) * nxn],
+                    );
+                    if !below.iter().chain(above).any(|&m| m != 0.0) {
+                        return;
+                    }
+                    for i in cxc.clone() {
+                        if below[i] + below[i + 1] + above[i] + above[i + 1] == 0.0 {
+                            continue;
+                        }
+                        let k = j * nxc + i;
+                        let sum = work.divergence_sum(ul, vl, i, j);
+                        (dv[i], wp[i], wq[i]) = work.of(k, ptot[k], sum);
+                    }
+                });
         }
-        self.limiter_uses += last_uses;
-        let pcell = &self.pcell;
-        let ptot = &self.ptot;
-
-        // Cell work with the time-centred velocity: ΔE = −Δt ΔV (p + q) D(ū),
-        // split into its pressure and viscous parts.
-        let cxc = grid.x.canonical(Stagger::Cell);
-        let cyc = grid.y.canonical(Stagger::Cell);
-        // D(uⁿ) is `div`, computed by stable_dt from the same node velocities.
-        let (ul, vl) = (&s.node_ul, &s.node_vl);
-        s.cell_work_p
-            .par_chunks_mut(nxc)
-            .zip(s.cell_work_q.par_chunks_mut(nxc))
-            .zip(s.cell_div.par_chunks_mut(nxc))
-            .enumerate()
-            .for_each(|(j, ((wp, wq), dv))| {
-                if !cyc.contains(&j) {
-                    return;
-                }
-                for i in cxc.clone() {
-                    let k = j * nxc + i;
-                    let d = 0.5 * (div[k] + divergence(ul, vl, nxn, i, j, hx, hy));
-                    dv[i] = d;
-                    wp[i] = -dt * area * pcell[k] * d;
-                    wq[i] = -dt * (ptot[k] - area * pcell[k]) * d;
-                }
-            });
         grid.fill(Stagger::Cell, &mut s.cell_work_p, None);
         grid.fill(Stagger::Cell, &mut s.cell_work_q, None);
         grid.fill(Stagger::Cell, &mut s.cell_div, None);
+    }
+}
+
+/// Fills the ghosts of the Lagrangian node velocities (and of the heat
+/// owed, when any) and computes the ghosts' increments from them, as the
+/// canonical nodes' are.
+fn fill_nodes(grid: &Grid, s: &mut GridState) {
+    if s.node_heat_active {
+        grid.fill(Stagger::Node, &mut s.node_heat, None);
+    }
+    grid.fill(Stagger::Node, &mut s.node_ul, Some(0));
+    grid.fill(Stagger::Node, &mut s.node_vl, Some(1));
+    let nxn = grid.x.len(Stagger::Node);
+    let cxn = grid.x.canonical(Stagger::Node);
+    let cyn = grid.y.canonical(Stagger::Node);
+    for (j, ((du, dv), ((ul, vl), (u, v)))) in s
+        .node_du
+        .chunks_exact_mut(nxn)
+        .zip(s.node_dv.chunks_exact_mut(nxn))
+        .zip(
+            (s.node_ul.chunks_exact(nxn).zip(s.node_vl.chunks_exact(nxn)))
+                .zip(s.node_u.chunks_exact(nxn).zip(s.node_v.chunks_exact(nxn))),
+        )
+        .enumerate()
+    {
+        let ghosts = if cyn.contains(&j) {
+            [0..cxn.start, cxn.end..nxn]
+        } else {
+            [0..nxn, 0..0]
+        };
+        for i in ghosts.into_iter().flatten() {
+            du[i] = ul[i] - u[i];
+            dv[i] = vl[i] - v[i];
+        }
+    }
+}
+
+/// What the node update reads.
+#[derive(Clone, Copy)]
+struct NodeForce<'a> {
+    grid: &'a Grid,
+    /// `(p + q) ΔV` per cell.
+    ptot: &'a [f64],
+    maxwell: Option<&'a (Vec<f64>, Vec<f64>)>,
+    mass: &'a [f64],
+    cell_mass: &'a [f64],
+    u: &'a [f64],
+    v: &'a [f64],
+    floor: f64,
+    dt: f64,
+}
+
+/// What the node update writes, every node a value.
+struct NodeRows<'a> {
+    ul: &'a mut [f64],
+    vl: &'a mut [f64],
+    du: &'a mut [f64],
+    dv: &'a mut [f64],
+    ix: &'a mut [f64],
+    iy: &'a mut [f64],
+    heat: &'a mut [f64],
+    /// 1 where the corrector updated a node again, else 0 (written only by
+    /// the corrector).
+    redone: &'a mut [f64],
+}
+
+/// One node's update.
+struct NodeUpdate {
+    ul: f64,
+    vl: f64,
+    du: f64,
+    dv: f64,
+    ix: f64,
+    iy: f64,
+    heat: f64,
+    /// Whether the vacuum-edge limiter set the node's mass.
+    limited: bool,
+}
+
+impl NodeForce<'_> {
+    /// Updates the canonical nodes, or with `marks` (1 per cell whose
+    /// pressure changed, ghosts filled) only those beside a marked cell,
+    /// marked in `redone`; returns the uses of the vacuum-edge limiter.
+    fn update(&self, out: NodeRows, marks: Option<&[f64]>) -> u64 {
+        let grid = self.grid;
+        let nxn = grid.x.len(Stagger::Node);
+        let nxc = grid.x.len(Stagger::Cell);
+        let cxn = grid.x.canonical(Stagger::Node);
+        let cyn = grid.y.canonical(Stagger::Node);
+        out.ul
+            .par_chunks_mut(nxn)
+            .zip(out.vl.par_chunks_mut(nxn))
+            .zip(out.du.par_chunks_mut(nxn).zip(out.dv.par_chunks_mut(nxn)))
+            .zip(out.ix.par_chunks_mut(nxn).zip(out.iy.par_chunks_mut(nxn)))
+            .zip(
+                out.heat
+                    .par_chunks_mut(nxn)
+                    .zip(out.redone.par_chunks_mut(nxn)),
+            )
+            .enumerate()
+            .map(|(j, ((((ul, vl), (du, dv)), (ix, iy)), (heat, redone)))| {
+                if marks.is_some() {
+                    redone.fill(0.0);
+                }
+                if !cyn.contains(&j) {
+                    return 0;
+                }
+                // Cells (i-1, j-1), (i, j-1), (i-1, j), (i, j) around node (i, j).
+                let near = marks.map(|m| (&m[(j - 1) * nxc..j * nxc], &m[j * nxc..(j + 1) * nxc]));
+                if let Some((below, here)) = near {
+                    if !below.iter().chain(here).any(|&m| m != 0.0) {
+                        return 0;
+                    }
+                }
+                let mut uses = 0u64;
+                for i in cxn.clone() {
+                    if let Some((below, here)) = near {
+                        if below[i - 1] + below[i] + here[i - 1] + here[i] == 0.0 {
+                            continue;
+                        }
+                        redone[i] = 1.0;
+                    }
+                    let n = self.at(i, j);
+                    (ul[i], vl[i], du[i], dv[i]) = (n.ul, n.vl, n.du, n.dv);
+                    (ix[i], iy[i], heat[i]) = (n.ix, n.iy, n.heat);
+                    uses += u64::from(n.limited);
+                }
+                uses
+            })
+            .sum()
+    }
+
+    /// The update of canonical node `(i, j)` (storage indices).
+    #[inline(always)]
+    fn at(&self, i: usize, j: usize) -> NodeUpdate {
+        let (ax, ay) = (&self.grid.x, &self.grid.y);
+        let nxn = ax.len(Stagger::Node);
+        let nxc = ax.len(Stagger::Cell);
+        let (hx, hy) = (0.5 / ax.d, 0.5 / ay.d);
+        let (ptot, dt) = (self.ptot, self.dt);
+        let k = j * nxn + i;
+        let (u, v) = (self.u[k], self.v[k]);
+        let m = self.mass[k];
+        if m <= 0.0 {
+            return NodeUpdate {
+                ul: 0.0,
+                vl: 0.0,
+                du: 0.0 - u,
+                dv: 0.0 - v,
+                ix: 0.0,
+                iy: 0.0,
+                heat: 0.0,
+                limited: false,
+            };
+        }
+        let m_node = m;
+        // Cells around node (i, j): (i-1, j-1), (i, j-1), (i-1, j), (i, j).
+        let c11 = j * nxc + i;
+        let c01 = c11 - 1;
+        let c10 = c11 - nxc;
+        let c00 = c10 - 1;
+        let gx = hx * (ptot[c11] + ptot[c10] - ptot[c01] - ptot[c00]);
+        let gy = hy * (ptot[c11] + ptot[c01] - ptot[c10] - ptot[c00]);
+        let (mut lx, mut ly) = (0.0, 0.0);
+        if let Some((xx, xy)) = self.maxwell {
+            let dx = |f: &[f64]| hx * (f[c11] + f[c10] - f[c01] - f[c00]);
+            let dy = |f: &[f64]| hy * (f[c11] + f[c01] - f[c10] - f[c00]);
+            lx = dx(xx) + dy(xy);
+            ly = dx(xy) - dy(xx);
+        }
+        let w = ax.node_weight(i) * ay.node_weight(j);
+        let mut m = m;
+        let mut limited = false;
+        if self.floor > 0.0 {
+            let cm = self.cell_mass;
+            let mean = 0.25 * w * (cm[c00] + cm[c01] + cm[c10] + cm[c11]);
+            if m < self.floor * mean {
+                m = self.floor * mean;
+                limited = true;
+            }
+        }
+        let mut a_x = w * (lx - gx) / m;
+        let mut a_y = w * (ly - gy) / m;
+        // The impulse of the pressure force itself (not of a limited
+        // acceleration; the Lorentz force's work is an exchange with the
+        // field, not with the cells).
+        let mut ix = -dt * w * gx;
+        let mut iy = -dt * w * gy;
+        if ax.is_wall_node(i) {
+            a_x = 0.0;
+            ix = 0.0;
+        }
+        if ay.is_wall_node(j) {
+            a_y = 0.0;
+            iy = 0.0;
+        }
+        let (dux, duy) = (dt * a_x, dt * a_y);
+        let (ul, vl) = (u + dux, v + duy);
+        let mut heat = 0.0;
+        if m > m_node {
+            // The force did work ū·F Δt = m ū·Δu, the node gained only
+            // m_node ū·Δu: owe the rest to its particles as heat.
+            let ubar = (u + 0.5 * dux, v + 0.5 * duy);
+            heat = (m - m_node) * (ubar.0 * dux + ubar.1 * duy) / m_node;
+        }
+        NodeUpdate {
+            ul,
+            vl,
+            du: ul - u,
+            dv: vl - v,
+            ix,
+            iy,
+            heat,
+            limited,
+        }
+    }
+}
+
+/// What the cell work reads besides the node velocities and `(p + q) ΔV`.
+#[derive(Clone, Copy)]
+struct CellWork<'a> {
+    grid: &'a Grid,
+    pcell: &'a [f64],
+    /// `D(uⁿ)` per cell.
+    div: &'a [f64],
+    dt: f64,
+}
+
+impl CellWork<'_> {
+    /// `D(uⁿ) + D(u^L)` of canonical cell `(i, j)`.
+    #[inline(always)]
+    fn divergence_sum(&self, ul: &[f64], vl: &[f64], i: usize, j: usize) -> f64 {
+        let (ax, ay) = (&self.grid.x, &self.grid.y);
+        let nxn = ax.len(Stagger::Node);
+        let k = j * ax.len(Stagger::Cell) + i;
+        self.div[k] + divergence(ul, vl, nxn, i, j, 0.5 / ax.d, 0.5 / ay.d)
+    }
+
+    /// `(D(ū), ΔE_p, ΔE_q)` of cell `k` from its `(p + q) ΔV` and
+    /// divergence sum.
+    #[inline(always)]
+    fn of(&self, k: usize, ptot: f64, sum: f64) -> (f64, f64, f64) {
+        let area = self.grid.cell_area();
+        let d = 0.5 * sum;
+        let pressure = area * self.pcell[k];
+        (d, -self.dt * pressure * d, -self.dt * (ptot - pressure) * d)
     }
 }
 
@@ -635,5 +822,165 @@ mod tests {
                 "{b:?}: {lhs} vs {rhs}"
             );
         }
+    }
+
+    /// The corrector updates again only the nodes around the cells that
+    /// dropped their viscosity, and then only the cells around those nodes.
+    /// Whatever it leaves must be what updating every node and cell again
+    /// gives, bit for bit: checked on grids with periodic sides and walls
+    /// (a dropped cell on a periodic side changes nodes on the far side
+    /// through its ghost), both pressures, the vacuum-edge limiter (heat
+    /// owed) and a magnetic field.
+    #[test]
+    fn corrector_leaves_what_a_full_second_pass_gives() {
+        use crate::grid::GHOST;
+        let mut covered = [false; 2];
+        for (bx, by) in [
+            (Boundary::Periodic, Boundary::Periodic),
+            (Boundary::Wall, Boundary::Periodic),
+            (Boundary::Periodic, Boundary::Wall),
+            (Boundary::Wall, Boundary::Wall),
+        ] {
+            for (pressure, magnetic) in
+                [(PressureFrom::Density, false), (PressureFrom::Energy, true)]
+            {
+                let grid = Grid::new(
+                    Axis::new(12, 0.0, 1.0, bx, bx),
+                    Axis::new(9, 0.0, 0.75, by, by),
+                );
+                let ctx = BuildContext {
+                    grid: &grid,
+                    gamma: 1.4,
+                    particles_per_cell: 4,
+                    t_end: 1.0,
+                };
+                let solver = ExplicitLagrangian {
+                    pressure,
+                    node_mass_floor: 0.5,
+                    ..serde_json::from_str(r#"{}"#).unwrap()
+                };
+                let mut run = solver.runtime(&ctx);
+                let mut s = GridState::new(&grid, false, magnetic);
+                // A rough field: node masses down to a few per cent of
+                // their cells' (the limiter acts), slow converging and
+                // diverging flow (q > 0 in about half the cells) and
+                // pressure forces that turn it within the step.
+                let hash = |k: usize, a: usize| (((k * a + 17) % 101) as f64 / 101.0 * 6.3).sin();
+                for k in 0..s.node_mass.len() {
+                    s.node_mass[k] = 0.02 + 0.5 * (1.0 + hash(k, 37));
+                    s.node_u[k] = 0.01 * s.node_mass[k] * hash(k, 13);
+                    s.node_v[k] = 0.01 * s.node_mass[k] * hash(k, 7);
+                }
+                for k in 0..s.cell_mass.len() {
+                    s.cell_mass[k] = 0.6 + 0.4 * hash(k, 11);
+                    s.cell_energy[k] = s.cell_mass[k] * (1.0 + 0.5 * hash(k, 5));
+                }
+                if let Some(b) = s.magnetic.as_mut() {
+                    for k in 0..b.x.len() {
+                        (b.x[k], b.y[k]) = (0.3 * hash(k, 3), 0.2 * hash(k, 19));
+                    }
+                    grid.fill(Stagger::Cell, &mut b.x, None);
+                    grid.fill(Stagger::Cell, &mut b.y, None);
+                }
+                crate::state::derive_primitives(&grid, &mut s, 1.4);
+                let (stable, _) = run.stable_dt(&grid, &s, 1.4, 0.4);
+                let dt = stable;
+                run.advance(&grid, &mut s, dt);
+                let (dropped, uses) = (run.viscosity_dropped as usize, run.limiter_uses);
+                assert!(dropped > 0 && dropped < grid.cells(), "{dropped} dropped");
+                assert!(uses > 0, "the limiter never acted");
+
+                // Every node and cell again, from the final (p + q) ΔV.
+                let rt = &run;
+                let mut full = s.clone();
+                let maxwell = rt.maxwell.as_ref().filter(|_| magnetic);
+                let nodes = NodeForce {
+                    grid: &grid,
+                    ptot: &rt.ptot,
+                    maxwell,
+                    mass: &s.node_mass,
+                    cell_mass: &s.cell_mass,
+                    u: &s.node_u,
+                    v: &s.node_v,
+                    floor: 0.5,
+                    dt,
+                };
+                let nxn = grid.x.len(Stagger::Node);
+                let mut full_uses = 0;
+                let (mut ix, mut iy) = (grid.field(Stagger::Node), grid.field(Stagger::Node));
+                for j in grid.y.canonical(Stagger::Node) {
+                    for i in grid.x.canonical(Stagger::Node) {
+                        let k = j * nxn + i;
+                        let n = nodes.at(i, j);
+                        (full.node_ul[k], full.node_vl[k]) = (n.ul, n.vl);
+                        (full.node_du[k], full.node_dv[k]) = (n.du, n.dv);
+                        (ix[k], iy[k], full.node_heat[k]) = (n.ix, n.iy, n.heat);
+                        full_uses += u64::from(n.limited);
+                    }
+                }
+                assert_eq!(uses, full_uses);
+                fill_nodes(&grid, &mut full);
+                let work = CellWork {
+                    grid: &grid,
+                    pcell: &rt.pcell,
+                    div: &rt.div,
+                    dt,
+                };
+                let nxc = grid.x.len(Stagger::Cell);
+                for j in grid.y.canonical(Stagger::Cell) {
+                    for i in grid.x.canonical(Stagger::Cell) {
+                        let k = j * nxc + i;
+                        let sum = work.divergence_sum(&full.node_ul, &full.node_vl, i, j);
+                        (full.cell_div[k], full.cell_work_p[k], full.cell_work_q[k]) =
+                            work.of(k, rt.ptot[k], sum);
+                    }
+                }
+                for f in [
+                    &mut full.cell_div,
+                    &mut full.cell_work_p,
+                    &mut full.cell_work_q,
+                ] {
+                    grid.fill(Stagger::Cell, f, None);
+                }
+                let bits = |f: &[f64]| f.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                for (name, got, want) in [
+                    ("u^L", &s.node_ul, &full.node_ul),
+                    ("v^L", &s.node_vl, &full.node_vl),
+                    ("du", &s.node_du, &full.node_du),
+                    ("dv", &s.node_dv, &full.node_dv),
+                    ("heat", &s.node_heat, &full.node_heat),
+                    ("div", &s.cell_div, &full.cell_div),
+                    ("work p", &s.cell_work_p, &full.cell_work_p),
+                    ("work q", &s.cell_work_q, &full.cell_work_q),
+                ] {
+                    assert_eq!(bits(got), bits(want), "{bx:?}/{by:?} {pressure:?}: {name}");
+                }
+                let canonical = |f: &[f64], g: &[f64]| {
+                    grid.y.canonical(Stagger::Node).all(|j| {
+                        grid.x.canonical(Stagger::Node).all(|i| {
+                            let k = j * nxn + i;
+                            f[k].to_bits() == g[k].to_bits()
+                        })
+                    })
+                };
+                assert!(canonical(&rt.impulse_x, &ix) && canonical(&rt.impulse_y, &iy));
+                // Whether a dropped cell sat on a periodic side in x (its
+                // ghost's nodes lie across the domain) and beside a wall.
+                let marked = |i: usize| {
+                    grid.y
+                        .canonical(Stagger::Cell)
+                        .any(|j| rt.turned[j * nxc + i] != 0.0)
+                };
+                let edge = marked(GHOST) || marked(GHOST + 11);
+                if edge {
+                    covered[usize::from(bx == Boundary::Wall)] = true;
+                }
+            }
+        }
+        assert_eq!(
+            covered,
+            [true, true],
+            "a dropped cell on a periodic side and beside a wall"
+        );
     }
 }
