@@ -53,15 +53,16 @@ pub trait GridSolver: Send + Sync + Debug {
 /// A built grid solver.
 pub trait GridSolverRuntime: Send + Sync + Debug {
     /// Largest stable time step for the projected state (reads node velocities,
-    /// cell density and pressure, and the magnetic field when present). Returns
+    /// the cells' density and pressure, or mass and energy, and the magnetic
+    /// field when present). Returns
     /// the step and the storage index of the cell that limits it. The cycle
     /// calls it before every [`GridSolverRuntime::advance`], for the same
     /// state, so a solver may keep work for the advance that does not
     /// depend on the step (the explicit solver keeps `∇·uⁿ` and the viscous
     /// pressure).
     fn stable_dt(&mut self, grid: &Grid, state: &GridState, gamma: f64, cfl: f64) -> (f64, usize);
-    /// Advances the grid over `dt`: reads `node_u/v`, `node_mass`, `cell_*`,
-    /// `rho`, `p` (and `magnetic`), writes the Lagrangian velocities
+    /// Advances the grid over `dt`: reads `node_u/v`, `node_mass`, `cell_*`
+    /// (and `magnetic`, and `rho`, `p` unless kept from `stable_dt`), writes the Lagrangian velocities
     /// `node_ul/vl`, their increments `node_du/dv`, the cell work
     /// `cell_work_p` (pressure) and `cell_work_q` (viscosity) and the
     /// divergence `cell_div` they used, all with ghost layers filled.

@@ -287,6 +287,8 @@ fn clamp_base(b: f64, len: usize, support: usize) -> usize {
 
 /// Fields of one pass; more are done in several passes.
 const BATCH: usize = 8;
+// `interleave` has copies for 2, 4, 6 and 8 lanes.
+const _: () = assert!(BATCH == 8);
 
 /// The loops over a piece of a gather: grid, lattice, the piece's
 /// positions, interleaved fields, first differentiated lane group, outputs.
@@ -789,7 +791,7 @@ fn interleave<'a>(fields: &[&[f64]], l: usize, il: &'a mut Vec<f64>) -> &'a [f64
                 4 => interleave_block::<4>(fields, points, block),
                 6 => interleave_block::<6>(fields, points, block),
                 8 => interleave_block::<8>(fields, points, block),
-                _ => unreachable!("lane groups of two or four, at most BATCH lanes"),
+                _ => unreachable!("lane groups of two or four, at most BATCH (8) lanes"),
             }
         });
     il
@@ -800,6 +802,7 @@ fn interleave<'a>(fields: &[&[f64]], l: usize, il: &'a mut Vec<f64>) -> &'a [f64
 /// was visited once per field, from the second level of cache).
 #[inline(always)]
 fn interleave_block<const L: usize>(fields: &[&[f64]], points: Range<usize>, block: &mut [f64]) {
+    debug_assert!(fields.len() <= L, "at most one field per lane");
     let mut cols = [&[][..]; L];
     for (c, f) in cols.iter_mut().zip(fields) {
         *c = &f[points.clone()];

@@ -176,9 +176,11 @@ struct ExplicitRuntime {
     div: Vec<f64>,
     /// `|uⁿ|` per node (each node is a corner of four cells).
     speed: Vec<f64>,
-    /// 1 where a cell dropped its viscosity this step, else 0.
+    /// 1 where a cell dropped its viscosity this step, else 0 (the ghosts
+    /// filled only on steps where one did, the only ones that read them).
     turned: Vec<f64>,
-    /// 1 where the corrector updated a node again, else 0.
+    /// 1 where the corrector updated a node again, else 0 (written on the
+    /// steps where a cell dropped its viscosity).
     redone: Vec<f64>,
     /// Maxwell stress `ΔV (B_x² − B_y²)/2` and `ΔV B_x B_y` per cell
     /// (allocated on the first magnetic step).
@@ -211,7 +213,8 @@ impl GridSolverRuntime for ExplicitRuntime {
     }
 
     fn save_state(&self, out: &mut StateSection) {
-        // Everything else is work arrays, rewritten by every advance.
+        // Everything else is work arrays, rewritten by every stable_dt and
+        // advance.
         out.put_u64("limiter_uses", self.limiter_uses);
         out.put_u64("viscosity_dropped", self.viscosity_dropped);
     }
@@ -363,6 +366,7 @@ impl GridSolverRuntime for ExplicitRuntime {
         let nxc = grid.x.len(Stagger::Cell);
         let nxn = grid.x.len(Stagger::Node);
         let area = grid.cell_area();
+        let (hx, hy) = (0.5 / grid.x.d, 0.5 / grid.y.d);
 
         // The viscous pressure `ptot` (and `pcell`, the pressure of the
         // work) and D(uⁿ) `div` come from stable_dt, for the same state.
@@ -395,6 +399,7 @@ impl GridSolverRuntime for ExplicitRuntime {
             ($marks:expr) => {
                 NodeForce {
                     grid,
+                    h: (hx, hy),
                     ptot: &self.ptot,
                     maxwell,
                     mass: &s.node_mass,
@@ -420,8 +425,9 @@ impl GridSolverRuntime for ExplicitRuntime {
             };
         }
         let uses = update_nodes!(None);
-        // The limiter's uses do not depend on the pressure: the corrector
-        // below finds the same.
+        // The limiter's uses do not depend on the pressure, so the
+        // corrector below (which counts only the nodes it redoes) changes
+        // neither them nor whether heat is owed.
         self.limiter_uses += uses;
         s.node_heat_active = uses > 0;
         fill_nodes(grid, s);
@@ -437,6 +443,7 @@ impl GridSolverRuntime for ExplicitRuntime {
         // work stay adjoint.
         let work = CellWork {
             grid,
+            h: (hx, hy),
             pcell: &self.pcell,
             div: &self.div,
             dt,
@@ -551,6 +558,8 @@ fn fill_nodes(grid: &Grid, s: &mut GridState) {
 #[derive(Clone, Copy)]
 struct NodeForce<'a> {
     grid: &'a Grid,
+    /// `(1/(2 Δx), 1/(2 Δy))`.
+    h: (f64, f64),
     /// `(p + q) ΔV` per cell.
     ptot: &'a [f64],
     maxwell: Option<&'a (Vec<f64>, Vec<f64>)>,
@@ -562,7 +571,8 @@ struct NodeForce<'a> {
     dt: f64,
 }
 
-/// What the node update writes, every node a value.
+/// The arrays the node update writes: at the canonical nodes it updates
+/// (the ghosts are filled afterwards by [`fill_nodes`]).
 struct NodeRows<'a> {
     ul: &'a mut [f64],
     vl: &'a mut [f64],
@@ -648,7 +658,7 @@ impl NodeForce<'_> {
         let (ax, ay) = (&self.grid.x, &self.grid.y);
         let nxn = ax.len(Stagger::Node);
         let nxc = ax.len(Stagger::Cell);
-        let (hx, hy) = (0.5 / ax.d, 0.5 / ay.d);
+        let (hx, hy) = self.h;
         let (ptot, dt) = (self.ptot, self.dt);
         let k = j * nxn + i;
         let (u, v) = (self.u[k], self.v[k]);
@@ -732,6 +742,8 @@ impl NodeForce<'_> {
 #[derive(Clone, Copy)]
 struct CellWork<'a> {
     grid: &'a Grid,
+    /// `(1/(2 Δx), 1/(2 Δy))`.
+    h: (f64, f64),
     pcell: &'a [f64],
     /// `D(uⁿ)` per cell.
     div: &'a [f64],
@@ -742,20 +754,24 @@ impl CellWork<'_> {
     /// `D(uⁿ) + D(u^L)` of canonical cell `(i, j)`.
     #[inline(always)]
     fn divergence_sum(&self, ul: &[f64], vl: &[f64], i: usize, j: usize) -> f64 {
-        let (ax, ay) = (&self.grid.x, &self.grid.y);
+        let ax = &self.grid.x;
         let nxn = ax.len(Stagger::Node);
         let k = j * ax.len(Stagger::Cell) + i;
-        self.div[k] + divergence(ul, vl, nxn, i, j, 0.5 / ax.d, 0.5 / ay.d)
+        self.div[k] + divergence(ul, vl, nxn, i, j, self.h.0, self.h.1)
     }
 
     /// `(D(ū), ΔE_p, ΔE_q)` of cell `k` from its `(p + q) ΔV` and
     /// divergence sum.
     #[inline(always)]
     fn of(&self, k: usize, ptot: f64, sum: f64) -> (f64, f64, f64) {
-        let area = self.grid.cell_area();
-        let d = 0.5 * sum;
-        let pressure = area * self.pcell[k];
-        (d, -self.dt * pressure * d, -self.dt * (ptot - pressure) * d)
+        let (area, dt, d) = (self.grid.cell_area(), self.dt, 0.5 * sum);
+        // As grouped here: (−Δt ΔV) p, not −Δt (ΔV p), where ΔV is not a
+        // power of two.
+        (
+            d,
+            -dt * area * self.pcell[k] * d,
+            -dt * (ptot - area * self.pcell[k]) * d,
+        )
     }
 }
 
@@ -827,27 +843,46 @@ mod tests {
     /// The corrector updates again only the nodes around the cells that
     /// dropped their viscosity, and then only the cells around those nodes.
     /// Whatever it leaves must be what updating every node and cell again
-    /// gives, bit for bit: checked on grids with periodic sides and walls
-    /// (a dropped cell on a periodic side changes nodes on the far side
-    /// through its ghost), both pressures, the vacuum-edge limiter (heat
-    /// owed) and a magnetic field.
+    /// gives, bit for bit, and the viscous pressure and the cell work must
+    /// be what the formulas give as written before the passes were fused
+    /// (spelled out here; the grid's cell area, 1/144, is not a power of
+    /// two, so a regrouped product shows). Checked on grids with periodic
+    /// sides, walls and an outflow side (a dropped cell on a periodic side
+    /// changes nodes on the far side through its ghost), both pressures,
+    /// the vacuum-edge limiter (heat owed) and a magnetic field.
     #[test]
     fn corrector_leaves_what_a_full_second_pass_gives() {
         use crate::grid::GHOST;
-        let mut covered = [false; 2];
+        // Dropped cells seen on a periodic side in x, in y, and beside a
+        // wall or an outflow side.
+        let mut covered = [false; 3];
+        let (nx, ny) = (12, 9);
         for (bx, by) in [
-            (Boundary::Periodic, Boundary::Periodic),
-            (Boundary::Wall, Boundary::Periodic),
-            (Boundary::Periodic, Boundary::Wall),
-            (Boundary::Wall, Boundary::Wall),
+            (
+                (Boundary::Periodic, Boundary::Periodic),
+                (Boundary::Periodic, Boundary::Periodic),
+            ),
+            (
+                (Boundary::Wall, Boundary::Outflow),
+                (Boundary::Periodic, Boundary::Periodic),
+            ),
+            (
+                (Boundary::Periodic, Boundary::Periodic),
+                (Boundary::Wall, Boundary::Wall),
+            ),
+            (
+                (Boundary::Wall, Boundary::Wall),
+                (Boundary::Outflow, Boundary::Wall),
+            ),
         ] {
             for (pressure, magnetic) in
                 [(PressureFrom::Density, false), (PressureFrom::Energy, true)]
             {
                 let grid = Grid::new(
-                    Axis::new(12, 0.0, 1.0, bx, bx),
-                    Axis::new(9, 0.0, 0.75, by, by),
+                    Axis::new(nx, 0.0, 1.0, bx.0, bx.1),
+                    Axis::new(ny, 0.0, 0.75, by.0, by.1),
                 );
+                let area = grid.cell_area();
                 let ctx = BuildContext {
                     grid: &grid,
                     gamma: 1.4,
@@ -883,12 +918,55 @@ mod tests {
                     grid.fill(Stagger::Cell, &mut b.y, None);
                 }
                 crate::state::derive_primitives(&grid, &mut s, 1.4);
-                let (stable, _) = run.stable_dt(&grid, &s, 1.4, 0.4);
-                let dt = stable;
+                let (dt, _) = run.stable_dt(&grid, &s, 1.4, 0.4);
+
+                // D(uⁿ) and (p + q) ΔV as the unfused code had them: the
+                // divergence of the canonical cells, filled; the pressure
+                // of every cell, ghosts from their own (filled) inputs.
+                let nxn = grid.x.len(Stagger::Node);
+                let nxc = grid.x.len(Stagger::Cell);
+                let (hx, hy, l) = (0.5 / grid.x.d, 0.5 / grid.y.d, grid.x.d.min(grid.y.d));
+                let mut div = grid.field(Stagger::Cell);
+                for j in grid.y.canonical(Stagger::Cell) {
+                    for i in grid.x.canonical(Stagger::Cell) {
+                        div[j * nxc + i] = divergence(&s.node_u, &s.node_v, nxn, i, j, hx, hy);
+                    }
+                }
+                grid.fill(Stagger::Cell, &mut div, None);
+                let (mut ptot, mut pcell) = (grid.field(Stagger::Cell), grid.field(Stagger::Cell));
+                for k in 0..ptot.len() {
+                    let (p, rho) = match pressure {
+                        PressureFrom::Density => (s.p[k], s.rho[k]),
+                        PressureFrom::Energy => {
+                            ((1.4 - 1.0) * s.cell_energy[k] / area, s.cell_mass[k] / area)
+                        }
+                    };
+                    let (d, v) = (div[k], solver.viscosity);
+                    let mut q = 0.0;
+                    if d < 0.0 && rho > 0.0 {
+                        let cs = (1.4 * p.max(0.0) / rho).sqrt();
+                        q = rho * (v.quadratic * l * l * d * d - v.linear * cs * l * d);
+                    }
+                    pcell[k] = p;
+                    ptot[k] = (p + q) * area;
+                }
+                let bits = |f: &[f64]| f.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let case = format!("{bx:?}/{by:?} {pressure:?}");
+                assert_eq!(bits(&run.div), bits(&div), "{case}: div");
+                assert_eq!(bits(&run.ptot), bits(&ptot), "{case}: (p + q) ΔV");
+                assert_eq!(bits(&run.pcell), bits(&pcell), "{case}: p");
+
                 run.advance(&grid, &mut s, dt);
                 let (dropped, uses) = (run.viscosity_dropped as usize, run.limiter_uses);
                 assert!(dropped > 0 && dropped < grid.cells(), "{dropped} dropped");
                 assert!(uses > 0, "the limiter never acted");
+                // The dropped cells keep only their pressure.
+                for (k, &m) in run.turned.iter().enumerate() {
+                    if m != 0.0 {
+                        ptot[k] = area * pcell[k];
+                    }
+                }
+                assert_eq!(bits(&run.ptot), bits(&ptot), "{case}: (p + q) ΔV after");
 
                 // Every node and cell again, from the final (p + q) ΔV.
                 let rt = &run;
@@ -896,7 +974,8 @@ mod tests {
                 let maxwell = rt.maxwell.as_ref().filter(|_| magnetic);
                 let nodes = NodeForce {
                     grid: &grid,
-                    ptot: &rt.ptot,
+                    h: (hx, hy),
+                    ptot: &ptot,
                     maxwell,
                     mass: &s.node_mass,
                     cell_mass: &s.cell_mass,
@@ -905,7 +984,6 @@ mod tests {
                     floor: 0.5,
                     dt,
                 };
-                let nxn = grid.x.len(Stagger::Node);
                 let mut full_uses = 0;
                 let (mut ix, mut iy) = (grid.field(Stagger::Node), grid.field(Stagger::Node));
                 for j in grid.y.canonical(Stagger::Node) {
@@ -920,19 +998,15 @@ mod tests {
                 }
                 assert_eq!(uses, full_uses);
                 fill_nodes(&grid, &mut full);
-                let work = CellWork {
-                    grid: &grid,
-                    pcell: &rt.pcell,
-                    div: &rt.div,
-                    dt,
-                };
-                let nxc = grid.x.len(Stagger::Cell);
+                // The cell work as the unfused code wrote it.
+                let (ul, vl) = (&full.node_ul, &full.node_vl);
                 for j in grid.y.canonical(Stagger::Cell) {
                     for i in grid.x.canonical(Stagger::Cell) {
                         let k = j * nxc + i;
-                        let sum = work.divergence_sum(&full.node_ul, &full.node_vl, i, j);
-                        (full.cell_div[k], full.cell_work_p[k], full.cell_work_q[k]) =
-                            work.of(k, rt.ptot[k], sum);
+                        let d = 0.5 * (div[k] + divergence(ul, vl, nxn, i, j, hx, hy));
+                        full.cell_div[k] = d;
+                        full.cell_work_p[k] = -dt * area * pcell[k] * d;
+                        full.cell_work_q[k] = -dt * (ptot[k] - area * pcell[k]) * d;
                     }
                 }
                 for f in [
@@ -942,7 +1016,6 @@ mod tests {
                 ] {
                     grid.fill(Stagger::Cell, f, None);
                 }
-                let bits = |f: &[f64]| f.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 for (name, got, want) in [
                     ("u^L", &s.node_ul, &full.node_ul),
                     ("v^L", &s.node_vl, &full.node_vl),
@@ -953,7 +1026,7 @@ mod tests {
                     ("work p", &s.cell_work_p, &full.cell_work_p),
                     ("work q", &s.cell_work_q, &full.cell_work_q),
                 ] {
-                    assert_eq!(bits(got), bits(want), "{bx:?}/{by:?} {pressure:?}: {name}");
+                    assert_eq!(bits(got), bits(want), "{case}: {name}");
                 }
                 let canonical = |f: &[f64], g: &[f64]| {
                     grid.y.canonical(Stagger::Node).all(|j| {
@@ -963,24 +1036,29 @@ mod tests {
                         })
                     })
                 };
-                assert!(canonical(&rt.impulse_x, &ix) && canonical(&rt.impulse_y, &iy));
-                // Whether a dropped cell sat on a periodic side in x (its
-                // ghost's nodes lie across the domain) and beside a wall.
-                let marked = |i: usize| {
-                    grid.y
-                        .canonical(Stagger::Cell)
-                        .any(|j| rt.turned[j * nxc + i] != 0.0)
-                };
-                let edge = marked(GHOST) || marked(GHOST + 11);
-                if edge {
-                    covered[usize::from(bx == Boundary::Wall)] = true;
-                }
+                assert!(canonical(&rt.impulse_x, &ix), "{case}: impulse x");
+                assert!(canonical(&rt.impulse_y, &iy), "{case}: impulse y");
+                // Where the dropped cells sat: on the first or last column
+                // or row (ghost images across a periodic side), beside a
+                // wall or an outflow side.
+                let cx = grid.x.canonical(Stagger::Cell);
+                let cy = grid.y.canonical(Stagger::Cell);
+                let marked = |i: usize, j: usize| rt.turned[j * nxc + i] != 0.0;
+                let col = |i: usize| cy.clone().any(|j| marked(i, j));
+                let row = |j: usize| cx.clone().any(|i| marked(i, j));
+                let (x_edge, y_edge) = (
+                    col(GHOST) || col(GHOST + nx - 1),
+                    row(GHOST) || row(GHOST + ny - 1),
+                );
+                covered[0] |= bx.0 == Boundary::Periodic && x_edge;
+                covered[1] |= by.0 == Boundary::Periodic && y_edge;
+                covered[2] |= (bx.0 != Boundary::Periodic && x_edge)
+                    || (by.0 != Boundary::Periodic && y_edge);
             }
         }
         assert_eq!(
-            covered,
-            [true, true],
-            "a dropped cell on a periodic side and beside a wall"
+            covered, [true; 3],
+            "dropped cells on the sides of each kind"
         );
     }
 }
