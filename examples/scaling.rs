@@ -130,7 +130,7 @@ fn main() {
                                 order.swap(k, (s % (k as u64 + 1)) as usize);
                             }
                             let mut p = sim.particles.clone();
-                            p.permute(&order, &mut flipmhd::particles::PermuteScratch::default());
+                            p.permute(&order, &mut Vec::new());
                             sim.replace_particles(p);
                             sim.refresh_grid().expect("projection");
                         }

@@ -206,62 +206,26 @@ impl Particles {
         ]
     }
 
-    /// Reorders all columns so that new particle `k` is old particle
-    /// `order[k]`, four columns per pass over `order`. `scratch` holds the
-    /// work columns (kept from call to call).
-    pub fn permute(&mut self, order: &[usize], scratch: &mut PermuteScratch) {
-        const CHUNK: usize = 8192;
-        let n = order.len();
-        let mut columns = self.every_column_mut();
-        loop {
-            let group: [Option<&mut Vec<f64>>; 4] = std::array::from_fn(|_| columns.next());
-            match group {
-                [Some(ca), Some(cb), Some(cc), Some(cd)] => {
-                    let [a, b, c, d] = &mut scratch.0;
-                    for w in [&mut *a, &mut *b, &mut *c, &mut *d] {
-                        w.resize(n, 0.0);
+    /// Reorders all columns so that new particle `k` is old particle `order[k]`.
+    pub fn permute(&mut self, order: &[usize], scratch: &mut Vec<f64>) {
+        fn apply(c: &mut Vec<f64>, order: &[usize], scratch: &mut Vec<f64>) {
+            const CHUNK: usize = 8192;
+            scratch.resize(order.len(), 0.0);
+            scratch
+                .par_chunks_mut(CHUNK)
+                .zip(order.par_chunks(CHUNK))
+                .for_each(|(s, o)| {
+                    for (s, &k) in s.iter_mut().zip(o) {
+                        *s = c[k];
                     }
-                    let olds = [&ca[..], &cb[..], &cc[..], &cd[..]];
-                    a.par_chunks_mut(CHUNK)
-                        .zip(b.par_chunks_mut(CHUNK))
-                        .zip(c.par_chunks_mut(CHUNK).zip(d.par_chunks_mut(CHUNK)))
-                        .zip(order.par_chunks(CHUNK))
-                        .for_each(|(((a, b), (c, d)), o)| {
-                            let [ca, cb, cc, cd] = olds;
-                            for (i, &k) in o.iter().enumerate() {
-                                (a[i], b[i], c[i], d[i]) = (ca[k], cb[k], cc[k], cd[k]);
-                            }
-                        });
-                    std::mem::swap(ca, a);
-                    std::mem::swap(cb, b);
-                    std::mem::swap(cc, c);
-                    std::mem::swap(cd, d);
-                }
-                rest => {
-                    // The last columns, one pass each.
-                    for col in rest.into_iter().flatten() {
-                        let w = &mut scratch.0[0];
-                        w.resize(n, 0.0);
-                        let old = &col[..];
-                        w.par_chunks_mut(CHUNK)
-                            .zip(order.par_chunks(CHUNK))
-                            .for_each(|(s, o)| {
-                                for (s, &k) in s.iter_mut().zip(o) {
-                                    *s = old[k];
-                                }
-                            });
-                        std::mem::swap(col, w);
-                    }
-                    return;
-                }
-            }
+                });
+            std::mem::swap(c, scratch);
+        }
+        for c in self.every_column_mut() {
+            apply(c, order, scratch);
         }
     }
 }
-
-/// Work columns of [`Particles::permute`].
-#[derive(Debug, Default)]
-pub struct PermuteScratch([Vec<f64>; 4]);
 
 /// The columns a particle update changes ([`Particles::flow_and_columns_mut`]).
 #[derive(Debug)]
@@ -306,22 +270,21 @@ mod tests {
         p.retain(&[true, false, true, true, false]);
         assert_eq!(p.x, vec![0.0, 2.0, 3.0]);
         assert_eq!(p.column(c), &[0.0, 20.0, 30.0]);
-        let mut s = PermuteScratch::default();
+        let mut s = Vec::new();
         p.permute(&[2, 0, 1], &mut s);
         assert_eq!(p.x, vec![3.0, 0.0, 2.0]);
         assert_eq!(p.column(c), &[30.0, 0.0, 20.0]);
     }
 
-    /// Every column, in the groups of four and in the last ones, moves as
-    /// the order says, over several of the permute's chunks; for 6 to 11
-    /// columns (the last group of one to four, or none).
+    /// Every column, the plugin columns too, moves as the order says, over
+    /// several of the permute's chunks.
     #[test]
-    fn permute_moves_every_column_in_groups_and_alone() {
+    fn permute_moves_every_column_over_several_chunks() {
         let n = 20_000;
         // A scrambled order: k ↦ 7919 k mod n is a bijection (gcd 1).
         let order: Vec<usize> = (0..n).map(|k| k * 7919 % n).collect();
-        let mut s = PermuteScratch::default();
-        for extra in 0..6 {
+        let mut s = Vec::new();
+        for extra in [0, 3] {
             let mut p = Particles::default();
             let names = ["a", "b", "c", "d", "e", "f"];
             let cols: Vec<_> = names[..extra]

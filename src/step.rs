@@ -138,7 +138,7 @@ struct Scratch {
     sort_cell: Vec<u32>,
     sort_offsets: Vec<usize>,
     sort_order: Vec<usize>,
-    sort_columns: crate::particles::PermuteScratch,
+    sort_column: Vec<f64>,
 }
 
 /// A running simulation.
@@ -755,7 +755,7 @@ impl Simulation {
             &mut sc.sort_offsets,
             &mut sc.sort_order,
         );
-        self.particles.permute(&sc.sort_order, &mut sc.sort_columns);
+        self.particles.permute(&sc.sort_order, &mut sc.sort_column);
         self.phases.sort += t0.elapsed().as_secs_f64();
     }
 
