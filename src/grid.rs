@@ -196,6 +196,11 @@ impl Axis {
     pub fn node_weight(&self, s: usize) -> f64 {
         self.node_weight[s]
     }
+
+    /// The volume fractions of all storage nodes ([`Axis::node_weight`]).
+    pub fn node_weights(&self) -> &[f64] {
+        &self.node_weight
+    }
 }
 
 /// The uniform 2D grid.

@@ -599,7 +599,7 @@ struct NodeUpdate {
     limited: bool,
 }
 
-impl NodeForce<'_> {
+impl<'a> NodeForce<'a> {
     /// Updates the canonical nodes, or with `marks` (1 per cell whose
     /// pressure changed, ghosts filled) only those beside a marked cell,
     /// marked in `redone`; returns the uses of the vacuum-edge limiter.
@@ -628,7 +628,20 @@ impl NodeForce<'_> {
                     return 0;
                 }
                 // Cells (i-1, j-1), (i, j-1), (i-1, j), (i, j) around node (i, j).
-                let near = marks.map(|m| (&m[(j - 1) * nxc..j * nxc], &m[j * nxc..(j + 1) * nxc]));
+                let Some(marks) = marks else {
+                    return match (self.floor > 0.0, self.maxwell.is_some()) {
+                        (false, false) => {
+                            self.row::<false, false>(j, [ul, vl, du, dv, ix, iy, heat])
+                        }
+                        (false, true) => self.row::<false, true>(j, [ul, vl, du, dv, ix, iy, heat]),
+                        (true, false) => self.row::<true, false>(j, [ul, vl, du, dv, ix, iy, heat]),
+                        (true, true) => self.row::<true, true>(j, [ul, vl, du, dv, ix, iy, heat]),
+                    };
+                };
+                let near = Some((
+                    &marks[(j - 1) * nxc..j * nxc],
+                    &marks[j * nxc..(j + 1) * nxc],
+                ));
                 if let Some((below, here)) = near {
                     if !below.iter().chain(here).any(|&m| m != 0.0) {
                         return 0;
@@ -650,6 +663,106 @@ impl NodeForce<'_> {
                 uses
             })
             .sum()
+    }
+
+    /// The update of canonical row `j`, every node of it, written to
+    /// `[ul, vl, du, dv, ix, iy, heat]`; returns the limiter's uses. The
+    /// same values as [`NodeForce::at`] node by node, computed without
+    /// branches (both sides of each choice, then a selection) so that the
+    /// loop runs in vector lanes; the nodes on a wall in x are then done
+    /// again by `at`.
+    #[inline(always)]
+    fn row<const FLOOR: bool, const MAXWELL: bool>(&self, j: usize, out: [&mut [f64]; 7]) -> u64 {
+        let (ax, ay) = (&self.grid.x, &self.grid.y);
+        let nxn = ax.len(Stagger::Node);
+        let nxc = ax.len(Stagger::Cell);
+        let (hx, hy) = self.h;
+        let (dt, floor) = (self.dt, self.floor);
+        let c = ax.canonical(Stagger::Node);
+        let (i0, n) = (c.start, c.len());
+        // Node i of the row reads cells (i-1, j-1), (i, j-1), (i-1, j), (i, j).
+        type Cells<'c> = (&'c [f64], &'c [f64], &'c [f64], &'c [f64]);
+        let (b, t) = ((j - 1) * nxc + i0, j * nxc + i0);
+        let cells = |f: &'a [f64]| -> Cells<'a> {
+            (
+                &f[b - 1..b - 1 + n],
+                &f[b..b + n],
+                &f[t - 1..t - 1 + n],
+                &f[t..t + n],
+            )
+        };
+        let (p00, p10, p01, p11) = cells(self.ptot);
+        let (m00, m10, m01, m11) = cells(self.cell_mass);
+        let ((xx00, xx10, xx01, xx11), (xy00, xy10, xy01, xy11)) = match self.maxwell {
+            Some((xx, xy)) if MAXWELL => (cells(xx), cells(xy)),
+            _ => (cells(self.ptot), cells(self.ptot)),
+        };
+        let k = j * nxn + i0;
+        let (mass, u, v) = (&self.mass[k..k + n], &self.u[k..k + n], &self.v[k..k + n]);
+        let wx = &ax.node_weights()[i0..i0 + n];
+        let wy = ay.node_weight(j);
+        let wall_y = ay.is_wall_node(j);
+        let [ul, vl, du, dv, ix, iy, heat] = out;
+        let (ul, vl, du, dv) = (
+            &mut ul[i0..i0 + n],
+            &mut vl[i0..i0 + n],
+            &mut du[i0..i0 + n],
+            &mut dv[i0..i0 + n],
+        );
+        let (ix, iy, heat) = (
+            &mut ix[i0..i0 + n],
+            &mut iy[i0..i0 + n],
+            &mut heat[i0..i0 + n],
+        );
+        let mut uses = 0u64;
+        for i in 0..n {
+            let m_node = mass[i];
+            let gx = hx * (p11[i] + p10[i] - p01[i] - p00[i]);
+            let gy = hy * (p11[i] + p01[i] - p10[i] - p00[i]);
+            let (mut lx, mut ly) = (0.0, 0.0);
+            if MAXWELL {
+                let dxx = hx * (xx11[i] + xx10[i] - xx01[i] - xx00[i]);
+                let dyx = hy * (xx11[i] + xx01[i] - xx10[i] - xx00[i]);
+                let dxy = hx * (xy11[i] + xy10[i] - xy01[i] - xy00[i]);
+                let dyy = hy * (xy11[i] + xy01[i] - xy10[i] - xy00[i]);
+                lx = dxx + dyy;
+                ly = dxy - dyx;
+            }
+            let w = wx[i] * wy;
+            let mut m = m_node;
+            let mut limited = false;
+            if FLOOR {
+                let mean = 0.25 * w * (m00[i] + m01[i] + m10[i] + m11[i]);
+                limited = m_node < floor * mean;
+                m = if limited { floor * mean } else { m_node };
+            }
+            let a_x = w * (lx - gx) / m;
+            let a_y = if wall_y { 0.0 } else { w * (ly - gy) / m };
+            let dux = dt * a_x;
+            let duy = dt * a_y;
+            let (l_u, l_v) = (u[i] + dux, v[i] + duy);
+            let owed =
+                (m - m_node) * ((u[i] + 0.5 * dux) * dux + (v[i] + 0.5 * duy) * duy) / m_node;
+            let live = m_node > 0.0;
+            ul[i] = if live { l_u } else { 0.0 };
+            vl[i] = if live { l_v } else { 0.0 };
+            du[i] = if live { l_u - u[i] } else { 0.0 - u[i] };
+            dv[i] = if live { l_v - v[i] } else { 0.0 - v[i] };
+            ix[i] = if live { -dt * w * gx } else { 0.0 };
+            iy[i] = if live && !wall_y { -dt * w * gy } else { 0.0 };
+            heat[i] = if live && limited { owed } else { 0.0 };
+            uses += u64::from(live & limited);
+        }
+        // The wall nodes in x (their acceleration and impulse across it are zero).
+        for s in [i0, i0 + n - 1] {
+            if ax.is_wall_node(s) {
+                let r = self.at(s, j);
+                let i = s - i0;
+                (ul[i], vl[i], du[i], dv[i]) = (r.ul, r.vl, r.du, r.dv);
+                (ix[i], iy[i], heat[i]) = (r.ix, r.iy, r.heat);
+            }
+        }
+        uses
     }
 
     /// The update of canonical node `(i, j)` (storage indices).
@@ -849,7 +962,10 @@ mod tests {
     /// two, so a regrouped product shows). Checked on grids with periodic
     /// sides, walls and an outflow side (a dropped cell on a periodic side
     /// changes nodes on the far side through its ghost), both pressures,
-    /// the vacuum-edge limiter (heat owed) and a magnetic field.
+    /// with and without the vacuum-edge limiter (heat owed) and a magnetic
+    /// field, nodes without mass among them. The reference nodes come from
+    /// `NodeForce::at`, node by node, so this also pins the first pass's
+    /// branch-free rows (`NodeForce::row`, all four variants) to it.
     #[test]
     fn corrector_leaves_what_a_full_second_pass_gives() {
         use crate::grid::GHOST;
@@ -875,9 +991,12 @@ mod tests {
                 (Boundary::Outflow, Boundary::Wall),
             ),
         ] {
-            for (pressure, magnetic) in
-                [(PressureFrom::Density, false), (PressureFrom::Energy, true)]
-            {
+            for (pressure, magnetic, floor) in [
+                (PressureFrom::Density, false, 0.5),
+                (PressureFrom::Energy, true, 0.5),
+                (PressureFrom::Density, true, 0.0),
+                (PressureFrom::Energy, false, 0.0),
+            ] {
                 let grid = Grid::new(
                     Axis::new(nx, 0.0, 1.0, bx.0, bx.1),
                     Axis::new(ny, 0.0, 0.75, by.0, by.1),
@@ -891,18 +1010,24 @@ mod tests {
                 };
                 let solver = ExplicitLagrangian {
                     pressure,
-                    node_mass_floor: 0.5,
+                    node_mass_floor: floor,
                     ..serde_json::from_str(r#"{}"#).unwrap()
                 };
                 let mut run = solver.runtime(&ctx);
                 let mut s = GridState::new(&grid, false, magnetic);
-                // A rough field: node masses down to a few per cent of
-                // their cells' (the limiter acts), slow converging and
+                // A rough field: small node masses (the limiter acts where
+                // it is on), slow converging and
                 // diverging flow (q > 0 in about half the cells) and
                 // pressure forces that turn it within the step.
                 let hash = |k: usize, a: usize| (((k * a + 17) % 101) as f64 / 101.0 * 6.3).sin();
                 for k in 0..s.node_mass.len() {
-                    s.node_mass[k] = 0.02 + 0.5 * (1.0 + hash(k, 37));
+                    // Some nodes without mass, the rest down to a few
+                    // per cent of their cells'.
+                    s.node_mass[k] = if k % 23 == 5 {
+                        0.0
+                    } else {
+                        0.02 + 0.5 * (1.0 + hash(k, 37))
+                    };
                     s.node_u[k] = 0.01 * s.node_mass[k] * hash(k, 13);
                     s.node_v[k] = 0.01 * s.node_mass[k] * hash(k, 7);
                 }
@@ -959,7 +1084,7 @@ mod tests {
                 run.advance(&grid, &mut s, dt);
                 let (dropped, uses) = (run.viscosity_dropped as usize, run.limiter_uses);
                 assert!(dropped > 0 && dropped < grid.cells(), "{dropped} dropped");
-                assert!(uses > 0, "the limiter never acted");
+                assert_eq!(uses > 0, floor > 0.0, "the limiter acts where it is on");
                 // The dropped cells keep only their pressure.
                 for (k, &m) in run.turned.iter().enumerate() {
                     if m != 0.0 {
@@ -981,7 +1106,7 @@ mod tests {
                     cell_mass: &s.cell_mass,
                     u: &s.node_u,
                     v: &s.node_v,
-                    floor: 0.5,
+                    floor,
                     dt,
                 };
                 let mut full_uses = 0;
