@@ -627,7 +627,6 @@ impl<'a> NodeForce<'a> {
                 if !cyn.contains(&j) {
                     return 0;
                 }
-                // Cells (i-1, j-1), (i, j-1), (i-1, j), (i, j) around node (i, j).
                 let Some(marks) = marks else {
                     return match (self.floor > 0.0, self.maxwell.is_some()) {
                         (false, false) => {
@@ -638,23 +637,20 @@ impl<'a> NodeForce<'a> {
                         (true, true) => self.row::<true, true>(j, [ul, vl, du, dv, ix, iy, heat]),
                     };
                 };
-                let near = Some((
+                // Cells (i-1, j-1), (i, j-1), (i-1, j), (i, j) around node (i, j).
+                let (below, here) = (
                     &marks[(j - 1) * nxc..j * nxc],
                     &marks[j * nxc..(j + 1) * nxc],
-                ));
-                if let Some((below, here)) = near {
-                    if !below.iter().chain(here).any(|&m| m != 0.0) {
-                        return 0;
-                    }
+                );
+                if !below.iter().chain(here).any(|&m| m != 0.0) {
+                    return 0;
                 }
                 let mut uses = 0u64;
                 for i in cxn.clone() {
-                    if let Some((below, here)) = near {
-                        if below[i - 1] + below[i] + here[i - 1] + here[i] == 0.0 {
-                            continue;
-                        }
-                        redone[i] = 1.0;
+                    if below[i - 1] + below[i] + here[i - 1] + here[i] == 0.0 {
+                        continue;
                     }
+                    redone[i] = 1.0;
                     let n = self.at(i, j);
                     (ul[i], vl[i], du[i], dv[i]) = (n.ul, n.vl, n.du, n.dv);
                     (ix[i], iy[i], heat[i]) = (n.ix, n.iy, n.heat);
@@ -667,10 +663,10 @@ impl<'a> NodeForce<'a> {
 
     /// The update of canonical row `j`, every node of it, written to
     /// `[ul, vl, du, dv, ix, iy, heat]`; returns the limiter's uses. The
-    /// same values as [`NodeForce::at`] node by node, computed without
+    /// same bits as [`NodeForce::at`] node by node, computed without
     /// branches (both sides of each choice, then a selection) so that the
-    /// loop runs in vector lanes; the nodes on a wall in x are then done
-    /// again by `at`.
+    /// compiler can use vector lanes (two, SSE2, in the default build); the
+    /// nodes on a wall in x are then done again by `at`.
     #[inline(always)]
     fn row<const FLOOR: bool, const MAXWELL: bool>(&self, j: usize, out: [&mut [f64]; 7]) -> u64 {
         let (ax, ay) = (&self.grid.x, &self.grid.y);
@@ -680,7 +676,8 @@ impl<'a> NodeForce<'a> {
         let (dt, floor) = (self.dt, self.floor);
         let c = ax.canonical(Stagger::Node);
         let (i0, n) = (c.start, c.len());
-        // Node i of the row reads cells (i-1, j-1), (i, j-1), (i-1, j), (i, j).
+        // Node i0 + i of the row reads cells (i0 + i - 1, j - 1),
+        // (i0 + i, j - 1), (i0 + i - 1, j) and (i0 + i, j).
         type Cells<'c> = (&'c [f64], &'c [f64], &'c [f64], &'c [f64]);
         let (b, t) = ((j - 1) * nxc + i0, j * nxc + i0);
         let cells = |f: &'a [f64]| -> Cells<'a> {
@@ -693,9 +690,11 @@ impl<'a> NodeForce<'a> {
         };
         let (p00, p10, p01, p11) = cells(self.ptot);
         let (m00, m10, m01, m11) = cells(self.cell_mass);
-        let ((xx00, xx10, xx01, xx11), (xy00, xy10, xy01, xy11)) = match self.maxwell {
-            Some((xx, xy)) if MAXWELL => (cells(xx), cells(xy)),
-            _ => (cells(self.ptot), cells(self.ptot)),
+        let ((xx00, xx10, xx01, xx11), (xy00, xy10, xy01, xy11)) = match (MAXWELL, self.maxwell) {
+            (true, Some((xx, xy))) => (cells(xx), cells(xy)),
+            // Unread: any slices of the right length.
+            (false, _) => (cells(self.ptot), cells(self.ptot)),
+            (true, None) => unreachable!("the Maxwell variant runs only with a Maxwell stress"),
         };
         let k = j * nxn + i0;
         let (mass, u, v) = (&self.mass[k..k + n], &self.u[k..k + n], &self.v[k..k + n]);
@@ -743,7 +742,8 @@ impl<'a> NodeForce<'a> {
             let (l_u, l_v) = (u[i] + dux, v[i] + duy);
             let owed =
                 (m - m_node) * ((u[i] + 0.5 * dux) * dux + (v[i] + 0.5 * duy) * duy) / m_node;
-            let live = m_node > 0.0;
+            // As `at`'s test (a NaN mass is live there too).
+            let live = m_node > 0.0 || m_node.is_nan();
             ul[i] = if live { l_u } else { 0.0 };
             vl[i] = if live { l_v } else { 0.0 };
             du[i] = if live { l_u - u[i] } else { 0.0 - u[i] };
@@ -958,14 +958,15 @@ mod tests {
     /// Whatever it leaves must be what updating every node and cell again
     /// gives, bit for bit, and the viscous pressure and the cell work must
     /// be what the formulas give as written before the passes were fused
-    /// (spelled out here; the grid's cell area, 1/144, is not a power of
-    /// two, so a regrouped product shows). Checked on grids with periodic
+    /// (spelled out here; the grid's cell area, 0.7/108, is not a power of
+    /// two, so a regrouped product shows, and Δx ≠ Δy). Checked on grids with periodic
     /// sides, walls and an outflow side (a dropped cell on a periodic side
     /// changes nodes on the far side through its ghost), both pressures,
     /// with and without the vacuum-edge limiter (heat owed) and a magnetic
     /// field, nodes without mass among them. The reference nodes come from
-    /// `NodeForce::at`, node by node, so this also pins the first pass's
-    /// branch-free rows (`NodeForce::row`, all four variants) to it.
+    /// `NodeForce::at`, node by node; the first pass's branch-free rows
+    /// (`NodeForce::row`, all four variants) are also checked against it at
+    /// every node, with massless nodes that move and a NaN mass.
     #[test]
     fn corrector_leaves_what_a_full_second_pass_gives() {
         use crate::grid::GHOST;
@@ -999,7 +1000,8 @@ mod tests {
             ] {
                 let grid = Grid::new(
                     Axis::new(nx, 0.0, 1.0, bx.0, bx.1),
-                    Axis::new(ny, 0.0, 0.75, by.0, by.1),
+                    // Δy ≠ Δx: a swapped half-width shows.
+                    Axis::new(ny, 0.0, 0.7, by.0, by.1),
                 );
                 let area = grid.cell_area();
                 let ctx = BuildContext {
@@ -1016,9 +1018,9 @@ mod tests {
                 let mut run = solver.runtime(&ctx);
                 let mut s = GridState::new(&grid, false, magnetic);
                 // A rough field: small node masses (the limiter acts where
-                // it is on), slow converging and
-                // diverging flow (q > 0 in about half the cells) and
-                // pressure forces that turn it within the step.
+                // it is on), a slow converging and diverging flow (q > 0 in
+                // about half the cells) and pressure forces that turn it
+                // within the step.
                 let hash = |k: usize, a: usize| (((k * a + 17) % 101) as f64 / 101.0 * 6.3).sin();
                 for k in 0..s.node_mass.len() {
                     // Some nodes without mass, the rest down to a few
@@ -1076,7 +1078,7 @@ mod tests {
                     ptot[k] = (p + q) * area;
                 }
                 let bits = |f: &[f64]| f.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                let case = format!("{bx:?}/{by:?} {pressure:?}");
+                let case = format!("{bx:?}/{by:?} {pressure:?}, B {magnetic}, floor {floor}");
                 assert_eq!(bits(&run.div), bits(&div), "{case}: div");
                 assert_eq!(bits(&run.ptot), bits(&ptot), "{case}: (p + q) ΔV");
                 assert_eq!(bits(&run.pcell), bits(&pcell), "{case}: p");
@@ -1122,6 +1124,55 @@ mod tests {
                     }
                 }
                 assert_eq!(uses, full_uses);
+                // The first pass's rows against `at` at every node (the
+                // corrector overwrote some above), here with moving
+                // massless nodes and one NaN mass besides.
+                let (mut mass, mut u, mut v) =
+                    (s.node_mass.clone(), s.node_u.clone(), s.node_v.clone());
+                for k in 0..mass.len() {
+                    if mass[k] == 0.0 {
+                        (u[k], v[k]) = (0.3, -0.2);
+                    }
+                }
+                mass[GHOST * nxn + GHOST + 3] = f64::NAN;
+                let nodes = NodeForce {
+                    mass: &mass,
+                    u: &u,
+                    v: &v,
+                    ..nodes
+                };
+                let mut rows: Vec<Vec<f64>> = (0..8).map(|_| grid.field(Stagger::Node)).collect();
+                let [ul, vl, du, dv, rx, ry, heat, redone] = &mut rows[..] else {
+                    unreachable!()
+                };
+                let out = NodeRows {
+                    ul,
+                    vl,
+                    du,
+                    dv,
+                    ix: rx,
+                    iy: ry,
+                    heat,
+                    redone,
+                };
+                let row_uses = nodes.update(out, None);
+                let same =
+                    |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+                let mut at_uses = 0;
+                for j in grid.y.canonical(Stagger::Node) {
+                    for i in grid.x.canonical(Stagger::Node) {
+                        let (k, n) = (j * nxn + i, nodes.at(i, j));
+                        at_uses += u64::from(n.limited);
+                        let want = [n.ul, n.vl, n.du, n.dv, n.ix, n.iy, n.heat];
+                        for (q, w) in want.into_iter().enumerate() {
+                            assert!(
+                                same(rows[q][k], w),
+                                "{bx:?}/{by:?}: row output {q} at node ({i}, {j})"
+                            );
+                        }
+                    }
+                }
+                assert_eq!(row_uses, at_uses);
                 fill_nodes(&grid, &mut full);
                 // The cell work as the unfused code wrote it.
                 let (ul, vl) = (&full.node_ul, &full.node_vl);
