@@ -628,13 +628,12 @@ impl<'a> NodeForce<'a> {
                     return 0;
                 }
                 let Some(marks) = marks else {
+                    let out = [ul, vl, du, dv, ix, iy, heat];
                     return match (self.floor > 0.0, self.maxwell.is_some()) {
-                        (false, false) => {
-                            self.row::<false, false>(j, [ul, vl, du, dv, ix, iy, heat])
-                        }
-                        (false, true) => self.row::<false, true>(j, [ul, vl, du, dv, ix, iy, heat]),
-                        (true, false) => self.row::<true, false>(j, [ul, vl, du, dv, ix, iy, heat]),
-                        (true, true) => self.row::<true, true>(j, [ul, vl, du, dv, ix, iy, heat]),
+                        (false, false) => self.row::<false, false>(j, out),
+                        (false, true) => self.row::<false, true>(j, out),
+                        (true, false) => self.row::<true, false>(j, out),
+                        (true, true) => self.row::<true, true>(j, out),
                     };
                 };
                 // Cells (i-1, j-1), (i, j-1), (i-1, j), (i, j) around node (i, j).
