@@ -309,77 +309,117 @@ impl Markers {
     }
 }
 
-/// Bilinear map of a quadrilateral at `(ξ, η)`.
-#[inline]
-fn bilinear(q: &Quad, xi: f64, eta: f64, f: impl Fn(&(f64, f64, f64)) -> f64) -> f64 {
-    (1.0 - xi) * (1.0 - eta) * f(&q[0])
-        + xi * (1.0 - eta) * f(&q[1])
-        + xi * eta * f(&q[2])
-        + (1.0 - xi) * eta * f(&q[3])
-}
-
 /// Newton steps before [`inverse_bilinear`] settles for a looser residual.
 const NEWTON_STEPS: usize = 20;
 
-/// Longest cycle of Newton iterates [`inverse_bilinear`] looks for (of the
-/// cycles met on a 256² Orszag–Tang grid, 96% have period 2 to 4);
-/// longer ones take every step.
-const CYCLE: usize = 4;
-
-/// `(ξ, η)` with `x(ξ, η) = (tx, ty)` by Newton's method from `start`
-/// (`None`: singular or no convergence).
+/// Newton's step `|Δξ| + |Δη|` below which [`inverse_bilinear`] stops.
 ///
-/// The tight test asks `|Δξ| + |Δη| < 1e-14`, which round-off in the
-/// residual denies on fine grids (there `Δξ` is the residual over a cell
-/// width): a quarter of the nodes of a 256² grid never pass it, and their
-/// iterates hop among a few neighbouring values. Each iterate is a function
-/// of the one before, so once one repeats one of the last [`CYCLE`] the
-/// iteration cycles through states that have all failed the tests already;
-/// the state after all [`NEWTON_STEPS`] is then read off the cycle, bit for
-/// bit what taking the remaining steps would give.
-fn inverse_bilinear(q: &Quad, tx: f64, ty: f64, start: (f64, f64)) -> Option<(f64, f64)> {
-    let (mut xi, mut eta) = start;
-    let scale = (q[2].0 - q[0].0).abs() + (q[2].1 - q[0].1).abs() + (q[1].0 - q[3].0).abs();
-    // The last iterates by their bits (a signed zero is its own state),
-    // iterate k at k % (CYCLE + 1).
-    let mut seen = [(0u64, 0u64); CYCLE + 1];
-    seen[0] = (xi.to_bits(), eta.to_bits());
-    for k in 1..=NEWTON_STEPS {
-        let fx = bilinear(q, xi, eta, |c| c.0) - tx;
-        let fy = bilinear(q, xi, eta, |c| c.1) - ty;
-        // ∂x/∂ξ, ∂x/∂η.
-        let xa = (q[1].0 - q[0].0) * (1.0 - eta) + (q[2].0 - q[3].0) * eta;
-        let ya = (q[1].1 - q[0].1) * (1.0 - eta) + (q[2].1 - q[3].1) * eta;
-        let xb = (q[3].0 - q[0].0) * (1.0 - xi) + (q[2].0 - q[1].0) * xi;
-        let yb = (q[3].1 - q[0].1) * (1.0 - xi) + (q[2].1 - q[1].1) * xi;
+/// Newton converges quadratically: after a step of size `δ` the error is
+/// at most `K δ²`, with `K` half the map's twist `|x_ξη|` over the
+/// Jacobian's smallest stretch. For a target inside a quadrilateral that
+/// the default remap lets through (edges up to 4 cells, corner areas down
+/// to 0.1 of a cell) the twist is at most 8 cells and the smallest stretch
+/// at least about 0.018, so `K` is below about 230: a step of `1e-9`
+/// leaves an error below `3e-16`, round-off, and another step would only
+/// move the iterate by round-off. Past those limits (looser remap
+/// settings, targets outside, the one interpolation a remap makes on the
+/// distorted markers before it resets them) `K` has no bound, but the
+/// error `K·1e-18` stays under `1e-14` up to `K = 10⁴`. The test of this
+/// file that asks for round-off fails at `1e-6` and passes at `1e-7`.
+///
+/// There is no residual test at the end: a small step means a small
+/// residual, the step being the residual through a Jacobian whose size
+/// the corners bound.
+const CONVERGED: f64 = 1e-9;
+
+/// The bilinear map of a quadrilateral less a target, written from
+/// corner 0: `x(ξ, η) − t = h + ξ e + η f + ξη g`, `h = x₀ − t`.
+///
+/// Every term is a difference of nearby positions (exact when the two are
+/// within a factor two of each other, and small anyway near the origin),
+/// so the residual's round-off is `ε` times a cell width, not `ε` times the
+/// coordinates, and Newton's answer is as good on a fine grid far from the
+/// origin as on a coarse one.
+#[derive(Debug, Clone, Copy)]
+struct Bilinear {
+    h: (f64, f64),
+    e: (f64, f64),
+    f: (f64, f64),
+    g: (f64, f64),
+}
+
+impl Bilinear {
+    #[inline(always)]
+    fn new(q: &Quad, tx: f64, ty: f64) -> Self {
+        let d = |a: usize, b: usize| (q[a].0 - q[b].0, q[a].1 - q[b].1);
+        let (e, f, top) = (d(1, 0), d(3, 0), d(2, 3));
+        Bilinear {
+            h: (q[0].0 - tx, q[0].1 - ty),
+            e,
+            f,
+            g: (top.0 - e.0, top.1 - e.1),
+        }
+    }
+
+    /// `x(ξ, η) − t`.
+    #[inline(always)]
+    fn residual(&self, xi: f64, eta: f64) -> (f64, f64) {
+        let Bilinear { h, e, f, g } = *self;
+        (
+            h.0 + xi * e.0 + eta * (f.0 + xi * g.0),
+            h.1 + xi * e.1 + eta * (f.1 + xi * g.1),
+        )
+    }
+
+    /// The Jacobian `(∂x/∂ξ, ∂x/∂η)` at `(ξ, η)`.
+    #[inline(always)]
+    fn jacobian(&self, xi: f64, eta: f64) -> ((f64, f64), (f64, f64)) {
+        let Bilinear { e, f, g, .. } = *self;
+        (
+            (e.0 + eta * g.0, e.1 + eta * g.1),
+            (f.0 + xi * g.0, f.1 + xi * g.1),
+        )
+    }
+
+    /// Newton's correction `(Δξ, Δη)` at `(ξ, η)`, to be subtracted
+    /// (`None`: a zero or non-finite Jacobian determinant; a tiny one gives
+    /// a non-finite or huge correction, which the callers test).
+    #[inline(always)]
+    fn newton(&self, xi: f64, eta: f64) -> Option<(f64, f64)> {
+        let (fx, fy) = self.residual(xi, eta);
+        let ((xa, ya), (xb, yb)) = self.jacobian(xi, eta);
         let det = xa * yb - xb * ya;
-        if det.abs() <= 1e-300 || !det.is_finite() {
+        if det == 0.0 || !det.is_finite() {
             return None;
         }
-        let dxi = (fx * yb - fy * xb) / det;
-        let deta = (fy * xa - fx * ya) / det;
+        let r = 1.0 / det;
+        Some(((fx * yb - fy * xb) * r, (fy * xa - fx * ya) * r))
+    }
+}
+
+/// `(ξ, η)` with `x(ξ, η) = t` by Newton's method from `start` (`None`:
+/// singular or no convergence). Stops after the first step smaller than
+/// [`CONVERGED`]; after [`NEWTON_STEPS`] it accepts a residual of `1e-10`
+/// of the quadrilateral's size.
+fn inverse_bilinear(q: &Quad, map: &Bilinear, start: (f64, f64)) -> Option<(f64, f64)> {
+    let (mut xi, mut eta) = start;
+    for _ in 0..NEWTON_STEPS {
+        let (dxi, deta) = map.newton(xi, eta)?;
         xi -= dxi;
         eta -= deta;
         if !(xi.is_finite() && eta.is_finite()) || xi.abs() > 1e3 || eta.abs() > 1e3 {
             return None;
         }
-        if dxi.abs() + deta.abs() < 1e-14 && fx.abs() + fy.abs() <= 1e-13 * scale.max(1e-300) {
+        if dxi.abs() + deta.abs() <= CONVERGED {
             return Some((xi, eta));
         }
-        let now = (xi.to_bits(), eta.to_bits());
-        let at = |i: usize| i % (CYCLE + 1);
-        seen[at(k)] = now;
-        if let Some(p) = (1..=k.min(CYCLE)).find(|&p| seen[at(k - p)] == now) {
-            // State k is state k - p: state n ≥ k - p is state
-            // k - p + (n - k) mod p, one of the last p.
-            let (x, e) = seen[at(k - p + (NEWTON_STEPS - k) % p)];
-            (xi, eta) = (f64::from_bits(x), f64::from_bits(e));
-            break;
-        }
     }
-    // Accept a converged-but-noisy result (round-off prevents the tight test).
-    let fx = bilinear(q, xi, eta, |c| c.0) - tx;
-    let fy = bilinear(q, xi, eta, |c| c.1) - ty;
+    // Accept a slowly converging result.
+    let scale = (q[2].0 - q[0].0).abs()
+        + (q[2].1 - q[0].1).abs()
+        + (q[1].0 - q[3].0).abs()
+        + (q[1].1 - q[3].1).abs();
+    let (fx, fy) = map.residual(xi, eta);
     (fx.abs() + fy.abs() <= 1e-10 * scale.max(1e-300)).then_some((xi, eta))
 }
 
@@ -417,26 +457,20 @@ fn barycentric(q: &Quad, t: [usize; 3], tx: f64, ty: f64) -> Option<[f64; 3]> {
 /// it), the two triangles of the quadrilateral interpolate linearly: still
 /// exact for a linear `A_z`.
 fn locate(q: &Quad, tx: f64, ty: f64) -> Option<Location> {
-    let cx = 0.25 * (q[0].0 + q[1].0 + q[2].0 + q[3].0);
-    let cy = 0.25 * (q[0].1 + q[1].1 + q[2].1 + q[3].1);
-    let xa = 0.5 * (q[1].0 - q[0].0 + q[2].0 - q[3].0);
-    let ya = 0.5 * (q[1].1 - q[0].1 + q[2].1 - q[3].1);
-    let xb = 0.5 * (q[3].0 - q[0].0 + q[2].0 - q[1].0);
-    let yb = 0.5 * (q[3].1 - q[0].1 + q[2].1 - q[1].1);
-    let det = xa * yb - xb * ya;
-    if !(det.abs() > 0.0 && det.is_finite()) {
+    let map = Bilinear::new(q, tx, ty);
+    // The parallelogram estimate is one Newton step from the centre (the
+    // map's value there is the mean of the corners, its Jacobian the mean
+    // edges): exact for a parallelogram, a step or two from the answer for
+    // a mildly distorted quadrilateral.
+    let (dxi, deta) = map.newton(0.5, 0.5)?;
+    let (xi, eta) = (0.5 - dxi, 0.5 - deta);
+    if !(xi.is_finite() && eta.is_finite()) {
         return None;
     }
-    let (dx, dy) = (tx - cx, ty - cy);
-    let xi = 0.5 + (dx * yb - dy * xb) / det;
-    let eta = 0.5 + (dy * xa - dx * ya) / det;
     if !((-0.5..=1.5).contains(&xi) && (-0.5..=1.5).contains(&eta)) {
         return Some((xi, eta, bilinear_weights(xi, eta)));
     }
-    // Newton from the parallelogram estimate: exact for a parallelogram,
-    // and a step or two from the answer for a mildly distorted quadrilateral
-    // (from the centre it took three to five).
-    if let Some((xi, eta)) = inverse_bilinear(q, tx, ty, (xi, eta)) {
+    if let Some((xi, eta)) = inverse_bilinear(q, &map, (xi, eta)) {
         return Some((xi, eta, bilinear_weights(xi, eta)));
     }
     const EDGE: f64 = -1e-12;
@@ -872,98 +906,119 @@ mod tests {
         }
     }
 
-    /// The Newton inverse as it was before it read the rest of a cycle off
-    /// the states seen: every step taken. Returns the answer and whether an
-    /// iterate repeated one of the last [`CYCLE`] (where the shortcut takes
-    /// over).
-    fn inverse_bilinear_all_steps(
-        q: &Quad,
-        tx: f64,
-        ty: f64,
-        start: (f64, f64),
-    ) -> (Option<(f64, f64)>, bool) {
-        let (mut xi, mut eta) = start;
-        let scale = (q[2].0 - q[0].0).abs() + (q[2].1 - q[0].1).abs() + (q[1].0 - q[3].0).abs();
-        // Whether an iterate repeated one of the last CYCLE before the end:
-        // where the shortcut takes over.
-        let mut states = vec![(xi.to_bits(), eta.to_bits())];
-        let mut cycled = false;
-        for k in 1..=NEWTON_STEPS {
-            let fx = bilinear(q, xi, eta, |c| c.0) - tx;
-            let fy = bilinear(q, xi, eta, |c| c.1) - ty;
-            let xa = (q[1].0 - q[0].0) * (1.0 - eta) + (q[2].0 - q[3].0) * eta;
-            let ya = (q[1].1 - q[0].1) * (1.0 - eta) + (q[2].1 - q[3].1) * eta;
-            let xb = (q[3].0 - q[0].0) * (1.0 - xi) + (q[2].0 - q[1].0) * xi;
-            let yb = (q[3].1 - q[0].1) * (1.0 - xi) + (q[2].1 - q[1].1) * xi;
-            let det = xa * yb - xb * ya;
-            if det.abs() <= 1e-300 || !det.is_finite() {
-                return (None, cycled);
-            }
-            let dxi = (fx * yb - fy * xb) / det;
-            let deta = (fy * xa - fx * ya) / det;
-            xi -= dxi;
-            eta -= deta;
-            if !(xi.is_finite() && eta.is_finite()) || xi.abs() > 1e3 || eta.abs() > 1e3 {
-                return (None, cycled);
-            }
-            if dxi.abs() + deta.abs() < 1e-14 && fx.abs() + fy.abs() <= 1e-13 * scale.max(1e-300) {
-                return (Some((xi, eta)), cycled);
-            }
-            let now = (xi.to_bits(), eta.to_bits());
-            cycled |= (1..=k.min(CYCLE)).any(|p| states[k - p] == now);
-            states.push(now);
-        }
-        let fx = bilinear(q, xi, eta, |c| c.0) - tx;
-        let fy = bilinear(q, xi, eta, |c| c.1) - ty;
-        let ok = fx.abs() + fy.abs() <= 1e-10 * scale.max(1e-300);
-        (ok.then_some((xi, eta)), cycled)
+    /// Bilinear map of a quadrilateral at `(ξ, η)`.
+    #[inline]
+    fn bilinear(q: &Quad, xi: f64, eta: f64, f: impl Fn(&(f64, f64, f64)) -> f64) -> f64 {
+        (1.0 - xi) * (1.0 - eta) * f(&q[0])
+            + xi * (1.0 - eta) * f(&q[1])
+            + xi * eta * f(&q[2])
+            + (1.0 - xi) * eta * f(&q[3])
     }
 
-    /// Reading the end of a cycle off the states seen gives the bits of
-    /// taking every step, on cells from coarse to very fine (where most
-    /// iterations never pass the tight test), distorted, for targets inside
-    /// and outside, from the centre and from a random point of the cell.
+    /// Newton's inverse finds a known `(ξ, η)` to round-off in cell
+    /// units, whatever the cell size and the distance from the origin.
+    ///
+    /// The quadrilaterals span what the default remap lets through: a
+    /// square of side `d` at up to 3 from the origin, stretched up to 3.5
+    /// cells along x, sheared and jittered, kept when their corner sines
+    /// are at least 0.2, their edges at most 4 cells and their corner
+    /// areas at least 0.1 of a cell. Corners, `(ξ, η)` and so the target
+    /// are multiples of `d / 1024` and `1 / 64`, so the target is exact:
+    /// the error is the inverse's own. That error must stay within a few
+    /// `ε` times the inverse Jacobian in cells; evaluating the map from the
+    /// coordinates rather than from corner 0 would miss by `ε |x| / d`, 24
+    /// thousand times that on the finest cells. Outside the quadrilateral
+    /// the map may have a second root, which Newton may find: there the
+    /// answer must be a root. One more call from the answer stays put.
     #[test]
-    fn newton_shortcut_matches_every_step_bit_for_bit() {
+    fn newton_finds_the_inverse_to_round_off() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
-        let (mut cases, mut shortcut, mut found) = (0, 0, 0);
-        for d in [0.5, 1.0 / 64.0, 1.0 / 256.0, 1.0 / 1024.0, 1.0 / 8192.0] {
-            for _ in 0..4000 {
-                let (x0, y0) = (rng.gen_range(-3.0..3.0), rng.gen_range(-3.0..3.0));
-                let distort = rng.gen_range(0.0..0.35) * d;
-                let mut jitter = || rng.gen_range(-1.0..1.0) * distort;
+        let (mut cases, mut stretched) = (0, 0);
+        for k in [1, 6, 8, 10, 13] {
+            let d = 0.5f64.powi(k);
+            let mut kept = 0;
+            while kept < 3000 {
+                let x0 = (rng.gen_range(-3.0..3.0) / d).round() * d;
+                let y0 = (rng.gen_range(-3.0..3.0) / d).round() * d;
+                let unit = d / 1024.0;
+                let mut jitter = |r: i64| rng.gen_range(-r..=r) as f64 * unit;
+                let (sx, shear) = (jitter(2560) + 2.25 * d, jitter(512));
+                let mut corner = |i: f64, j: f64| {
+                    (
+                        x0 + i * sx + j * shear + jitter(358),
+                        y0 + j * d + jitter(358),
+                        0.0,
+                    )
+                };
                 let q: Quad = [
-                    (x0 + jitter(), y0 + jitter(), 0.0),
-                    (x0 + d + jitter(), y0 + jitter(), 0.0),
-                    (x0 + d + jitter(), y0 + d + jitter(), 0.0),
-                    (x0 + jitter(), y0 + d + jitter(), 0.0),
+                    corner(0.0, 0.0),
+                    corner(1.0, 0.0),
+                    corner(1.0, 1.0),
+                    corner(0.0, 1.0),
                 ];
-                let (tx, ty) = (
-                    x0 + rng.gen_range(-0.3..1.3) * d,
-                    y0 + rng.gen_range(-0.3..1.3) * d,
+                // The default remap's limits, corner by corner.
+                let ok = (0..4).all(|c| {
+                    let (p, n, l) = (q[c], q[(c + 1) % 4], q[(c + 3) % 4]);
+                    let (a, b) = ((n.0 - p.0, n.1 - p.1), (l.0 - p.0, l.1 - p.1));
+                    let cross = a.0 * b.1 - a.1 * b.0;
+                    let (la, lb) = (a.0.hypot(a.1), b.0.hypot(b.1));
+                    cross >= 0.2 * la * lb && la <= 4.0 * d && cross >= 0.1 * d * d
+                });
+                if !ok {
+                    continue;
+                }
+                kept += 1;
+                stretched += usize::from((q[1].0 - q[0].0).abs() > 3.0 * d);
+                let want = (
+                    rng.gen_range(-19..=83) as f64 / 64.0,
+                    rng.gen_range(-19..=83) as f64 / 64.0,
                 );
+                let tx = bilinear(&q, want.0, want.1, |c| c.0);
+                let ty = bilinear(&q, want.0, want.1, |c| c.1);
+                let map = Bilinear::new(&q, tx, ty);
+                // The inverse Jacobian's size in cells, at the root.
+                let ((xa, ya), (xb, yb)) = map.jacobian(want.0, want.1);
+                let stretch =
+                    d * (xa.abs() + ya.abs() + xb.abs() + yb.abs()) / (xa * yb - xb * ya).abs();
+                let floor = f64::EPSILON * (stretch + want.0.abs() + want.1.abs());
+                let inside = (0.0..=1.0).contains(&want.0) && (0.0..=1.0).contains(&want.1);
                 for start in [
                     (0.5, 0.5),
                     (rng.gen_range(0.0..1.0), rng.gen_range(0.0..1.0)),
                 ] {
-                    let (want, cycled) = inverse_bilinear_all_steps(&q, tx, ty, start);
-                    let got = inverse_bilinear(&q, tx, ty, start);
-                    let bits = |r: Option<(f64, f64)>| r.map(|(a, b)| (a.to_bits(), b.to_bits()));
-                    assert_eq!(bits(got), bits(want), "{q:?} ({tx}, {ty}) from {start:?}");
+                    let got = inverse_bilinear(&q, &map, start)
+                        .unwrap_or_else(|| panic!("{q:?} ({tx}, {ty}) from {start:?}"));
+                    let case = format!("{q:?} ({tx}, {ty}) from {start:?}: {got:?}");
+                    let err = (got.0 - want.0).abs() + (got.1 - want.1).abs();
+                    if inside {
+                        assert!(
+                            err <= 8.0 * floor,
+                            "{case} against {want:?}: {err:e}, floor {floor:e}"
+                        );
+                    } else if err > 8.0 * floor {
+                        // The other root: its residual is round-off of the
+                        // corners' size by the weights' absolute sum.
+                        let rx = bilinear(&q, got.0, got.1, |c| c.0) - tx;
+                        let ry = bilinear(&q, got.0, got.1, |c| c.1) - ty;
+                        let size = q.iter().fold(0.0f64, |s, c| s.max(c.0.abs() + c.1.abs()));
+                        let weights = ((1.0 - got.0).abs() + got.0.abs())
+                            * ((1.0 - got.1).abs() + got.1.abs());
+                        let residual = rx.abs() + ry.abs();
+                        assert!(
+                            residual <= 8.0 * f64::EPSILON * size * weights,
+                            "{case}: residual {residual:e}"
+                        );
+                    }
+                    let again = inverse_bilinear(&q, &map, got).expect("converged");
+                    let moved = (again.0 - got.0).abs() + (again.1 - got.1).abs();
+                    assert!(moved <= 8.0 * floor, "{case}: moved {moved:e}");
                     cases += 1;
-                    shortcut += usize::from(cycled);
-                    found += usize::from(want.is_some());
                 }
             }
         }
-        // The shortcut took over in a good share of the cases, and most
-        // targets were found.
-        assert!(
-            shortcut > cases / 10,
-            "the shortcut took over in {shortcut} of {cases}"
-        );
-        assert!(found > cases * 9 / 10, "{found} of {cases} found");
+        // The stretched quadrilaterals (the large twists) were met.
+        assert!(stretched > cases / 20, "{stretched} of {cases} stretched");
     }
 
     /// The shared-edge distortion gives the per-quadrilateral measures
