@@ -12,8 +12,9 @@
 //! - Remapping: the markers are reset to the fixed nodes, carrying the
 //!   interpolated `A_z`, when a quadrilateral gets too distorted: a corner
 //!   angle whose sine falls below `remap.min_sine` (default 0.2, about 11.5°),
-//!   an edge longer than `remap.max_stretch` cells (default 4), a fold, or
-//!   every `remap.every` steps if set. Each remap costs one interpolation's
+//!   an edge longer than `remap.max_stretch` cells (default 4), a corner
+//!   area `|e₁ × e₂|` below `remap.min_area` of a cell (default 0.1), a fold,
+//!   or every `remap.every` steps if set. Each remap costs one interpolation's
 //!   diffusion (a translation or rotation never triggers one); they are
 //!   counted in `summary.json` (`magnetic.remaps`).
 //! - The mean field is explicit: markers keep the whole `A_z`; the periodic
@@ -327,7 +328,7 @@ const NEWTON_STEPS: usize = 20;
 /// error `K·1e-18` stays under `1e-14` up to `K = 10⁴`. The test of this
 /// file that asks for round-off fails at `1e-6` and passes at `1e-7`.
 ///
-/// There is no residual test at the end: a small step means a small
+/// There is no residual test at convergence: a small step means a small
 /// residual, the step being the residual through a Jacobian whose size
 /// the corners bound.
 const CONVERGED: f64 = 1e-9;
@@ -591,8 +592,6 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
     // root below neither overflows nor underflows, whatever the units.
     let s = 1.0 / d;
     let cell = ax.d * s * (ay.d * s);
-    // Marker (a, b) as the quadrilaterals see it.
-    let at = |a: i64, b: i64| m.marker(ax.resolve(a), ay.resolve(b)).1;
     // The edge from p to n, in cells, and its length.
     let edge = |p: (f64, f64), n: (f64, f64)| {
         let e = ((n.0 - p.0) * s, (n.1 - p.1) * s);
@@ -603,10 +602,17 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
         .into_par_iter()
         .map(|b| {
             let (mut smin, mut lmax, mut cmin) = (1.0f64, 0.0f64, f64::INFINITY);
-            let (mut p0, mut p1) = (at(0, b), at(0, b + 1));
+            // The row's two marker rows, resolved once; column a's two
+            // markers as the quadrilaterals see them.
+            let (r0, r1) = (ay.resolve(b), ay.resolve(b + 1));
+            let at = |a: i64| {
+                let c = ax.resolve(a);
+                (m.marker(c, r0).1, m.marker(c, r1).1)
+            };
+            let (mut p0, mut p1) = at(0);
             let mut left = edge(p0, p1);
             for a in 0..ax.quads() as i64 {
-                let (n0, n1) = (at(a + 1, b), at(a + 1, b + 1));
+                let (n0, n1) = at(a + 1);
                 let right = edge(n0, n1);
                 // Edge c runs from corner c to corner c + 1, counter-clockwise
                 // from (0, 0); corner c sits between edges c and c - 1 (the
@@ -617,13 +623,24 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
                     let (e2, l2) = sides[(c + 3) % 4];
                     // e1 × (−e2).
                     let cross = e1.1 * e2.0 - e1.0 * e2.1;
-                    smin = smin.min(if l1 * l2 > 0.0 {
+                    let sine = if l1 * l2 > 0.0 {
                         cross / (l1 * l2)
                     } else {
                         -1.0
-                    });
-                    lmax = lmax.max(l1);
-                    cmin = cmin.min(cross);
+                    };
+                    // Plain comparisons (one `minsd` each, where `min`
+                    // adds NaN handling): a NaN loses, as with `min`; a
+                    // tie keeps the first, which only a zero's sign could
+                    // tell, and no test reads a zero's sign.
+                    if sine < smin {
+                        smin = sine;
+                    }
+                    if l1 > lmax {
+                        lmax = l1;
+                    }
+                    if cross < cmin {
+                        cmin = cross;
+                    }
                 }
                 (p0, p1, left) = (n0, n1, right);
             }
@@ -919,17 +936,18 @@ mod tests {
     /// units, whatever the cell size and the distance from the origin.
     ///
     /// The quadrilaterals span what the default remap lets through: a
-    /// square of side `d` at up to 3 from the origin, stretched up to 3.5
-    /// cells along x, sheared and jittered, kept when their corner sines
-    /// are at least 0.2, their edges at most 4 cells and their corner
-    /// areas at least 0.1 of a cell. Corners, `(ξ, η)` and so the target
-    /// are multiples of `d / 1024` and `1 / 64`, so the target is exact:
-    /// the error is the inverse's own. That error must stay within a few
-    /// `ε` times the inverse Jacobian in cells; evaluating the map from the
-    /// coordinates rather than from corner 0 would miss by `ε |x| / d`, 24
-    /// thousand times that on the finest cells. Outside the quadrilateral
-    /// the map may have a second root, which Newton may find: there the
-    /// answer must be a root. One more call from the answer stays put.
+    /// square of side `d` at up to 3 from the origin, stretched along x
+    /// (up to the remap's 4 cells), sheared and jittered, kept when their
+    /// corner sines are at least 0.2, their edges at most 4 cells and their
+    /// corner areas at least 0.1 of a cell. Corners, `(ξ, η)` and so the
+    /// target are multiples of `d / 1024` and `1 / 64`, so the target is
+    /// exact: the error is the inverse's own. It must stay within 8 `ε`
+    /// times the inverse Jacobian in cells, plus the rounding of `(ξ, η)`
+    /// themselves. Evaluating the map from the coordinates rather than from
+    /// corner 0 would miss by `ε |x| / d`, 24 thousand times that on the
+    /// finest cells. Outside the quadrilateral the map may have a second
+    /// root, which Newton may find: there the answer must be a root. One
+    /// more call from the answer stays put.
     #[test]
     fn newton_finds_the_inverse_to_round_off() {
         use rand::{Rng, SeedableRng};
