@@ -313,7 +313,7 @@ impl Markers {
 /// Newton steps before [`inverse_bilinear`] settles for a looser residual.
 const NEWTON_STEPS: usize = 20;
 
-/// Newton's step `|Δξ| + |Δη|` below which [`inverse_bilinear`] stops.
+/// Newton's step `|Δξ| + |Δη|` at or below which [`inverse_bilinear`] stops.
 ///
 /// Newton converges quadratically: after a step of size `δ` the error is
 /// at most `K δ²`, with `K` half the map's twist `|x_ξη|` over the
@@ -399,7 +399,7 @@ impl Bilinear {
 }
 
 /// `(ξ, η)` with `x(ξ, η) = t` by Newton's method from `start` (`None`:
-/// singular or no convergence). Stops after the first step smaller than
+/// singular or no convergence). Stops after the first step of at most
 /// [`CONVERGED`]; after [`NEWTON_STEPS`] it accepts a residual of `1e-10`
 /// of the quadrilateral's size.
 fn inverse_bilinear(q: &Quad, map: &Bilinear, start: (f64, f64)) -> Option<(f64, f64)> {
