@@ -926,10 +926,8 @@ mod tests {
     /// Bilinear map of a quadrilateral at `(ξ, η)`.
     #[inline]
     fn bilinear(q: &Quad, xi: f64, eta: f64, f: impl Fn(&(f64, f64, f64)) -> f64) -> f64 {
-        (1.0 - xi) * (1.0 - eta) * f(&q[0])
-            + xi * (1.0 - eta) * f(&q[1])
-            + xi * eta * f(&q[2])
-            + (1.0 - xi) * eta * f(&q[3])
+        let w = bilinear_weights(xi, eta);
+        w[0] * f(&q[0]) + w[1] * f(&q[1]) + w[2] * f(&q[2]) + w[3] * f(&q[3])
     }
 
     /// Newton's inverse finds a known `(ξ, η)` to round-off in cell
