@@ -81,23 +81,20 @@ impl Particles {
     }
 
     /// The positions, velocity and energy columns, and distinct plugin
-    /// columns, all mutably.
-    pub fn flow_and_columns_mut(&mut self, cols: &[Column]) -> FlowMut<'_> {
-        for (a, ca) in cols.iter().enumerate() {
-            assert!(
-                cols[a + 1..].iter().all(|cb| cb != ca),
-                "flow_and_columns_mut: columns must differ"
-            );
-        }
-        let mut refs: Vec<Option<&mut Vec<f64>>> = self.extra.iter_mut().map(Some).collect();
-        let out = cols
-            .iter()
-            .map(|c| refs[c.0].take().expect("column handle").as_mut_slice())
-            .collect();
+    /// columns, all mutably: the plugin columns go to `columns` (cleared
+    /// first), in the order of `cols`, so that a caller that keeps the list
+    /// allocates nothing.
+    pub fn flow_and_columns_mut<'a>(
+        &'a mut self,
+        cols: &[Column],
+        columns: &mut Vec<&'a mut [f64]>,
+    ) -> FlowMut<'a> {
+        columns.clear();
+        columns.resize_with(cols.len(), Default::default);
+        distinct_columns(&mut self.extra, cols, columns, "flow_and_columns_mut");
         FlowMut {
             position: [&mut self.x, &mut self.y],
             flow: [&mut self.u, &mut self.v, &mut self.e],
-            columns: out,
         }
     }
 
@@ -106,13 +103,8 @@ impl Particles {
         &mut self,
         cols: [Column; N],
     ) -> (FluidView<'_>, [&mut [f64]; N]) {
-        for a in 0..N {
-            for b in a + 1..N {
-                assert_ne!(cols[a], cols[b], "split_columns_mut: columns must differ");
-            }
-        }
-        let mut refs: Vec<Option<&mut Vec<f64>>> = self.extra.iter_mut().map(Some).collect();
-        let out = cols.map(|c| refs[c.0].take().expect("column handle").as_mut_slice());
+        let mut out: [&mut [f64]; N] = std::array::from_fn(|_| Default::default());
+        distinct_columns(&mut self.extra, &cols, &mut out, "split_columns_mut");
         (
             FluidView {
                 x: &self.x,
@@ -227,6 +219,33 @@ impl Particles {
     }
 }
 
+/// Puts plugin column `cols[k]` of `extra` into `out[k]`, without
+/// allocating (a pass over the columns for each one asked for: a scene has
+/// a handful).
+///
+/// # Panics
+/// If two of `cols` are the same column, or one is not a column of `extra`
+/// (`what` names the caller).
+fn distinct_columns<'a>(
+    extra: &'a mut [Vec<f64>],
+    cols: &[Column],
+    out: &mut [&'a mut [f64]],
+    what: &str,
+) {
+    for (a, ca) in cols.iter().enumerate() {
+        assert!(
+            cols[a + 1..].iter().all(|cb| cb != ca),
+            "{what}: columns must differ"
+        );
+        assert!(ca.0 < extra.len(), "{what}: column handle");
+    }
+    for (i, c) in extra.iter_mut().enumerate() {
+        if let Some(k) = cols.iter().position(|col| col.0 == i) {
+            out[k] = c.as_mut_slice();
+        }
+    }
+}
+
 /// The columns a particle update changes ([`Particles::flow_and_columns_mut`]).
 #[derive(Debug)]
 pub struct FlowMut<'a> {
@@ -234,8 +253,6 @@ pub struct FlowMut<'a> {
     pub position: [&'a mut [f64]; 2],
     /// u, v, e.
     pub flow: [&'a mut [f64]; 3],
-    /// The plugin columns asked for, in their order.
-    pub columns: Vec<&'a mut [f64]>,
 }
 
 /// Read-only view of the fluid columns.

@@ -207,7 +207,7 @@ pub trait VolumeRuntime: Send + Sync + Debug {
 pub trait VolumePieces: Sync {
     /// The plugin columns [`update_piece`](Self::update_piece) is handed, in
     /// its order.
-    fn columns(&self) -> Vec<Column>;
+    fn columns(&self) -> &[Column];
     /// Updates particles `first..first + n` over `dt`, given their velocity
     /// gradient (∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y, each of `n` values) and the
     /// pieces of [`columns`](Self::columns). Called on disjoint pieces from

@@ -25,7 +25,7 @@ use crate::plugin::{
 use crate::scenario::{EnergyShare, Scenario};
 use crate::state::{derive_primitives, FloorCounts, Floors, GridState};
 use crate::transfer::{
-    pieces_of, with_reusable, DepositWorkspace, PreparedFields, Source, Transfers,
+    chunked, pieces_of, recycle, with_reusable, DepositWorkspace, PreparedFields, Source, Transfers,
 };
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
@@ -139,7 +139,28 @@ struct Scratch {
     sort_offsets: Vec<usize>,
     sort_order: Vec<usize>,
     sort_column: Vec<f64>,
+    /// The pool size and piece needs (heat, gradient, push) every worker's
+    /// piece buffers were last sized for (see
+    /// [`Simulation::interpolate_to_particles`]).
+    pieces_sized: Option<(usize, (bool, bool, bool))>,
+    /// The grid → particle pass's lists of column pieces, kept empty
+    /// between steps so that the pass allocates nothing (see
+    /// [`crate::transfer::recycle`]): the volume update's columns, the
+    /// pieces, and the volume columns of every piece.
+    volume_columns: Vec<&'static mut [f64]>,
+    pieces: Vec<Piece<'static>>,
+    piece_columns: Vec<&'static mut [f64]>,
 }
+
+/// One piece of the grid → particle pass: positions, push flags, velocity
+/// and energy, the node velocity at the particles, the velocity gradient.
+type Piece<'a> = (
+    [&'a mut [f64]; 2],
+    &'a mut [bool],
+    [&'a mut [f64]; 3],
+    [&'a mut [f64]; 2],
+    [&'a mut [f64]; 4],
+);
 
 /// A running simulation.
 #[derive(Debug)]
@@ -540,18 +561,27 @@ impl Simulation {
         );
         // Cells: mass and internal energy, and the particle volume when a
         // volume update keeps one.
-        let mut sources = vec![Source::plain(&p.m), Source::scaled(&p.e, &p.m)];
-        let mut outs: Vec<&mut [f64]> = vec![&mut s.cell_mass, &mut s.cell_energy];
-        if let (Some(v), Some(cv)) = (self.volume.as_ref(), s.cell_volume.as_mut()) {
-            sources.push(Source::plain(p.column(v.volume_column())));
-            outs.push(cv);
-        }
+        let (volume, nc) = match (self.volume.as_ref(), s.cell_volume.as_mut()) {
+            (Some(v), Some(cv)) => (Some((p.column(v.volume_column()), cv)), 3),
+            _ => (None, 2),
+        };
+        let (volume_source, volume_out) = volume.unzip();
+        let sources = [
+            Source::plain(&p.m),
+            Source::scaled(&p.e, &p.m),
+            Source::plain(volume_source.unwrap_or_default()),
+        ];
+        let mut outs: [&mut [f64]; 3] = [
+            &mut s.cell_mass,
+            &mut s.cell_energy,
+            volume_out.map_or(&mut [], |v| &mut v[..]),
+        ];
         self.transfers.deposit(
             &self.grid,
             Stagger::Cell,
             pos,
-            &sources,
-            &mut outs,
+            &sources[..nc],
+            &mut outs[..nc],
             &mut self.deposit_ws,
         );
         let g = &self.grid;
@@ -804,7 +834,7 @@ impl Simulation {
         // the whole update after the pass.
         let volume_pieces = volume_pieces(&self.volume);
         let in_pieces = volume_pieces.is_some();
-        let volume_columns = volume_pieces.map(|v| v.columns()).unwrap_or_default();
+        let volume_columns = volume_pieces.map_or(&[][..], |v| v.columns());
         for g in &mut sc.grad {
             g.resize(if want.is_some() && !in_pieces { n } else { 0 }, 0.0);
         }
@@ -908,31 +938,45 @@ impl Simulation {
         // the push needs, the velocity gradient a whole volume update needs,
         // the columns of a volume update done piece by piece.
         let count = n.div_ceil(G2P_PIECE);
+        // Every worker's piece buffers sized once for these needs, on every
+        // thread of the pool, so that no step later allocates for them
+        // whichever threads its pieces happen to run on.
+        let needs = (extra_heat, in_pieces, push);
+        let pool = (rayon::current_num_threads(), needs);
+        if sc.pieces_sized != Some(pool) {
+            rayon::broadcast(|_| {
+                with_reusable(&INCREMENTS, |inc| inc.resize(G2P_PIECE, needs));
+            });
+            sc.pieces_sized = Some(pool);
+        }
+        // The lists of pieces (recycled: no allocation once grown).
+        let mut vcols = recycle(std::mem::take(&mut sc.volume_columns));
+        let mut pieces: Vec<Piece> = recycle(std::mem::take(&mut sc.pieces));
+        let mut piece_columns = recycle(std::mem::take(&mut sc.piece_columns));
         let crate::particles::FlowMut {
             position: [px, py],
             flow: [pu, pv, pe],
-            columns: vcols,
-        } = p.flow_and_columns_mut(&volume_columns);
+        } = p.flow_and_columns_mut(volume_columns, &mut vcols);
         sc.keep.clear();
         sc.keep.resize(if push { n } else { 0 }, true);
-        let mut keep = pieces_of(&mut sc.keep, G2P_PIECE, count).into_iter();
-        let mut x = pieces_of(px, G2P_PIECE, count).into_iter();
-        let mut y = pieces_of(py, G2P_PIECE, count).into_iter();
-        let mut u = pieces_of(pu, G2P_PIECE, count).into_iter();
-        let mut v = pieces_of(pv, G2P_PIECE, count).into_iter();
-        let mut e = pieces_of(pe, G2P_PIECE, count).into_iter();
-        let mut ul = pieces_of(&mut sc.ul, G2P_PIECE, count).into_iter();
-        let mut vl = pieces_of(&mut sc.vl, G2P_PIECE, count).into_iter();
-        let [gux, guy, gvx, gvy] = &mut sc.grad;
-        let mut g = [gux, guy, gvx, gvy].map(|g| pieces_of(g, G2P_PIECE, count).into_iter());
-        let mut vc: Vec<_> = vcols
-            .into_iter()
-            .map(|c| pieces_of(c, G2P_PIECE, count).into_iter())
-            .collect();
-        let pieces: Vec<_> = (0..count)
-            .map(|_| {
-                fn next<'a, T>(i: &mut std::vec::IntoIter<&'a mut [T]>) -> &'a mut [T] {
-                    i.next().expect("one piece per column")
+        {
+            // (`pieces_of` gives empty pieces past a column's end: every
+            // column holds a value per particle, or none.)
+            debug_assert!([&px, &py, &pu, &pv, &pe].iter().all(|c| c.len() == n));
+            debug_assert!([&sc.ul, &sc.vl]
+                .into_iter()
+                .chain(&sc.grad)
+                .all(|c| c.is_empty() || c.len() == n));
+            debug_assert!(sc.keep.is_empty() || sc.keep.len() == n);
+            let mut keep = pieces_of(&mut sc.keep, G2P_PIECE);
+            let [mut x, mut y, mut u, mut v, mut e] =
+                [px, py, pu, pv, pe].map(|c| pieces_of(c, G2P_PIECE));
+            let [mut ul, mut vl] = [&mut sc.ul, &mut sc.vl].map(|c| pieces_of(c, G2P_PIECE));
+            let [gux, guy, gvx, gvy] = &mut sc.grad;
+            let mut g = [gux, guy, gvx, gvy].map(|g| pieces_of(g, G2P_PIECE));
+            pieces.extend((0..count).map(|_| {
+                fn next<'a, T: 'a>(i: &mut impl Iterator<Item = &'a mut [T]>) -> &'a mut [T] {
+                    i.next().expect("pieces for ever")
                 }
                 let [ux, uy, vx, vy] = &mut g;
                 (
@@ -941,10 +985,11 @@ impl Simulation {
                     [next(&mut u), next(&mut v), next(&mut e)],
                     [next(&mut ul), next(&mut vl)],
                     [next(ux), next(uy), next(vx), next(vy)],
-                    vc.iter_mut().map(next).collect::<Vec<_>>(),
                 )
-            })
-            .collect();
+            }));
+        }
+        let ncols = vcols.len();
+        let stride = chunked(&mut vcols, n, G2P_PIECE, &mut piece_columns);
         let (node_fields, cell_fields) = (&sc.node_fields, &sc.cell_fields);
         // Time in the piece loop, and in the volume update and the push
         // within it, summed over the threads (to split the pass's wall time
@@ -954,108 +999,104 @@ impl Simulation {
         // that fails, if any (and the first the volume update failed), and
         // what the push found.
         let (mut bad, volume_bad, pushed) = pieces
-            .into_par_iter()
+            .par_drain(..)
+            .zip(piece_columns.par_chunks_mut(stride))
             .enumerate()
-            .map(
-                |(c, ([x, y], keep, [u, v, e], [ul, vl], grad, mut vcols))| {
-                    // (Fresh ones when this thread is already inside a
-                    // piece: one run while it waited inside a user kernel's
-                    // parallel gather.)
-                    with_reusable(&INCREMENTS, |inc| {
-                        let t_piece = Instant::now();
-                        let start = c * G2P_PIECE;
-                        let pos = (&*x, &*y);
-                        inc.resize(u.len(), extra_heat, in_pieces, push);
-                        let PieceIncrements {
-                            du,
-                            dv,
-                            de,
-                            dq,
-                            heat: heat_p,
-                            grad: local_grad,
-                            ul: ul_p,
-                            vl: vl_p,
-                        } = inc;
-                        let (ul, vl) = if push {
-                            (&mut ul_p[..], &mut vl_p[..])
-                        } else {
-                            (ul, vl)
-                        };
-                        {
-                            let mut vals: [&mut [f64]; 7] =
-                                [ul, vl, du, dv, &mut [], &mut [], &mut []];
-                            if extra_heat {
-                                vals[heat_at] = heat_p;
-                            }
-                            // The gradient into this piece's buffers for a volume
-                            // update done here, else into the whole arrays.
-                            let [ux, uy, vx, vy] = if in_pieces {
-                                let [a, b, c, d] = local_grad;
-                                [&mut a[..], b, c, d]
-                            } else {
-                                grad
-                            };
-                            let (mut gx, mut gy) = ([ux, vx], [uy, vy]);
-                            transfers.gather_prepared(
-                                grid,
-                                node_fields,
-                                pos,
-                                &mut vals[..nf],
-                                grad_from,
-                                &mut gx[..ng],
-                                &mut gy[..ng],
-                            );
+            .map(|(c, (([x, y], keep, [u, v, e], [ul, vl], grad), vcols))| {
+                let vcols = &mut vcols[..ncols];
+                // (Fresh ones when this thread is already inside a
+                // piece: one run while it waited inside a user kernel's
+                // parallel gather.)
+                with_reusable(&INCREMENTS, |inc| {
+                    let t_piece = Instant::now();
+                    let start = c * G2P_PIECE;
+                    let pos = (&*x, &*y);
+                    inc.resize(u.len(), needs);
+                    let PieceIncrements {
+                        du,
+                        dv,
+                        de,
+                        dq,
+                        heat: heat_p,
+                        grad: local_grad,
+                        ul: ul_p,
+                        vl: vl_p,
+                    } = inc;
+                    let (ul, vl) = if push {
+                        (&mut ul_p[..], &mut vl_p[..])
+                    } else {
+                        (ul, vl)
+                    };
+                    {
+                        let mut vals: [&mut [f64]; 7] = [ul, vl, du, dv, &mut [], &mut [], &mut []];
+                        if extra_heat {
+                            vals[heat_at] = heat_p;
                         }
+                        // The gradient into this piece's buffers for a volume
+                        // update done here, else into the whole arrays.
+                        let [ux, uy, vx, vy] = if in_pieces {
+                            let [a, b, c, d] = local_grad;
+                            [&mut a[..], b, c, d]
+                        } else {
+                            grad
+                        };
+                        let (mut gx, mut gy) = ([ux, vx], [uy, vy]);
                         transfers.gather_prepared(
                             grid,
-                            cell_fields,
+                            node_fields,
                             pos,
-                            &mut [de, dq],
-                            0,
-                            &mut [],
-                            &mut [],
+                            &mut vals[..nf],
+                            grad_from,
+                            &mut gx[..ng],
+                            &mut gy[..ng],
                         );
-                        let flow = [&mut *u, &mut *v, &mut *e];
-                        let node = [&*ul, &*vl];
-                        let inc = [&du[..], dv, de, dq];
-                        // (The heat buffer is empty where there is no heat.)
-                        let first_bad = match (adiabatic, heat) {
-                            (true, true) => {
-                                flip_piece::<true, true>(a, floor, flow, node, inc, heat_p)
-                            }
-                            (true, false) => {
-                                flip_piece::<true, false>(a, floor, flow, node, inc, heat_p)
-                            }
-                            (false, true) => {
-                                flip_piece::<false, true>(a, floor, flow, node, inc, heat_p)
-                            }
-                            (false, false) => {
-                                flip_piece::<false, false>(a, floor, flow, node, inc, heat_p)
-                            }
+                    }
+                    transfers.gather_prepared(
+                        grid,
+                        cell_fields,
+                        pos,
+                        &mut [de, dq],
+                        0,
+                        &mut [],
+                        &mut [],
+                    );
+                    let flow = [&mut *u, &mut *v, &mut *e];
+                    let node = [&*ul, &*vl];
+                    let inc = [&du[..], dv, de, dq];
+                    // (The heat buffer is empty where there is no heat.)
+                    let first_bad = match (adiabatic, heat) {
+                        (true, true) => flip_piece::<true, true>(a, floor, flow, node, inc, heat_p),
+                        (true, false) => {
+                            flip_piece::<true, false>(a, floor, flow, node, inc, heat_p)
                         }
-                        .map(|i| start + i);
-                        let mut volume_bad = None;
-                        if let Some(vp) = volume_pieces {
-                            let t_volume = Instant::now();
-                            let [a, b, c, d] = &*local_grad;
-                            volume_bad = vp.update_piece(dt, start, [a, b, c, d], &mut vcols);
-                            cpu_volume
-                                .fetch_add(t_volume.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                        (false, true) => {
+                            flip_piece::<false, true>(a, floor, flow, node, inc, heat_p)
                         }
-                        // The push, unless the piece failed (the step stops, and
-                        // the error names the particle where it was).
-                        let mut pushed = (0, false);
-                        if push && first_bad.is_none() && volume_bad.is_none() {
-                            let t_push = Instant::now();
-                            pushed = push_piece(dt, grid, [x, y], [u, v], [ul, vl], keep);
-                            cpu_push
-                                .fetch_add(t_push.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                        (false, false) => {
+                            flip_piece::<false, false>(a, floor, flow, node, inc, heat_p)
                         }
-                        cpu_all.fetch_add(t_piece.elapsed().as_nanos() as u64, Ordering::Relaxed);
-                        (first_bad, volume_bad, pushed)
-                    })
-                },
-            )
+                    }
+                    .map(|i| start + i);
+                    let mut volume_bad = None;
+                    if let Some(vp) = volume_pieces {
+                        let t_volume = Instant::now();
+                        let [a, b, c, d] = &*local_grad;
+                        volume_bad = vp.update_piece(dt, start, [a, b, c, d], vcols);
+                        cpu_volume
+                            .fetch_add(t_volume.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                    }
+                    // The push, unless the piece failed (the step stops, and
+                    // the error names the particle where it was).
+                    let mut pushed = (0, false);
+                    if push && first_bad.is_none() && volume_bad.is_none() {
+                        let t_push = Instant::now();
+                        pushed = push_piece(dt, grid, [x, y], [u, v], [ul, vl], keep);
+                        cpu_push.fetch_add(t_push.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                    }
+                    cpu_all.fetch_add(t_piece.elapsed().as_nanos() as u64, Ordering::Relaxed);
+                    (first_bad, volume_bad, pushed)
+                })
+            })
             .reduce(
                 || (None, None, (0, false)),
                 |a, b| {
@@ -1069,6 +1110,9 @@ impl Simulation {
                     (first(a.0, b.0), volume, pushed)
                 },
             );
+        sc.pieces = recycle(pieces);
+        sc.piece_columns = recycle(piece_columns);
+        sc.volume_columns = recycle(vcols);
         if bad.is_some() && floor > 0.0 {
             // The scenario asked for an energy floor: raise every finite
             // particle below it (counted, with the energy added); anything
@@ -1317,16 +1361,26 @@ struct PieceIncrements {
 }
 
 impl PieceIncrements {
-    fn resize(&mut self, len: usize, heat: bool, grad: bool, push: bool) {
-        for a in [&mut self.du, &mut self.dv, &mut self.de, &mut self.dq] {
+    /// Sized for a piece of `len` particles and the pass's needs; a buffer
+    /// in use holds room for a whole piece, so it never grows again
+    /// whichever piece its thread ran first.
+    fn resize(&mut self, len: usize, (heat, grad, push): (bool, bool, bool)) {
+        fn fit(a: &mut Vec<f64>, len: usize) {
+            let room = G2P_PIECE.max(len);
+            if len > 0 && a.capacity() < room {
+                a.reserve_exact(room - a.len());
+            }
             a.resize(len, 0.0);
         }
-        self.heat.resize(if heat { len } else { 0 }, 0.0);
+        for a in [&mut self.du, &mut self.dv, &mut self.de, &mut self.dq] {
+            fit(a, len);
+        }
+        fit(&mut self.heat, if heat { len } else { 0 });
         for g in &mut self.grad {
-            g.resize(if grad { len } else { 0 }, 0.0);
+            fit(g, if grad { len } else { 0 });
         }
         for a in [&mut self.ul, &mut self.vl] {
-            a.resize(if push { len } else { 0 }, 0.0);
+            fit(a, if push { len } else { 0 });
         }
     }
 }

@@ -164,6 +164,9 @@ impl<'a> Source<'a> {
 pub struct DepositWorkspace {
     bufs: Vec<Vec<f64>>,
     bands: Vec<(usize, usize)>,
+    /// The merge's list of output rows, kept empty between calls (see
+    /// [`recycle`]).
+    rows: Vec<&'static mut [f64]>,
 }
 
 /// Whole-array transfer operations of a kernel (object safe).
@@ -670,6 +673,10 @@ fn wide_lanes(nq: usize) -> bool {
 thread_local! {
     /// This thread's reusable copy of the interleaved fields of a gather.
     static PREPARED: std::cell::RefCell<PreparedFields> = std::cell::RefCell::new(PreparedFields::default());
+    /// This thread's lists of a gather's output pieces (values, x and y
+    /// derivatives), kept empty between calls (see [`recycle`]).
+    static OUTPUT_PIECES: std::cell::RefCell<[Vec<&'static mut [f64]>; 3]> =
+        std::cell::RefCell::new(Default::default());
 }
 
 /// Runs `f` with this thread's value of `key`, kept from call to call, or
@@ -848,31 +855,57 @@ fn line_offset(buf: &[f64]) -> usize {
     buf.as_ptr().align_offset(8 * LINE).min(LINE - 1)
 }
 
-/// Splits every output slice into [`GATHER_CHUNK`]-sized pieces, grouped
-/// per piece; an empty output (a value not asked for) gives empty pieces.
-fn chunked<'a>(outs: &'a mut [&mut [f64]], n: usize) -> Vec<Vec<&'a mut [f64]>> {
-    let nchunks = n.div_ceil(GATHER_CHUNK);
-    let mut per_chunk: Vec<Vec<&mut [f64]>> = (0..nchunks).map(|_| Vec::new()).collect();
-    for o in outs.iter_mut() {
-        let o: &mut [f64] = if o.is_empty() { o } else { &mut o[..n] };
-        for (c, piece) in per_chunk
-            .iter_mut()
-            .zip(pieces_of(o, GATHER_CHUNK, nchunks))
-        {
-            c.push(piece);
-        }
-    }
-    per_chunk
+/// `v` in pieces of `size` (the last shorter), then empty pieces for ever;
+/// so an empty `v` (an output or column not asked for) gives as many empty
+/// pieces as the caller takes.
+pub(crate) fn pieces_of<T>(v: &mut [T], size: usize) -> impl Iterator<Item = &mut [T]> {
+    v.chunks_mut(size)
+        .chain(std::iter::repeat_with(|| &mut [][..]))
 }
 
-/// `v` in `count` pieces of `size` (the last shorter), or `count` empty
-/// pieces when `v` is empty (an output or column not asked for).
-pub(crate) fn pieces_of<T>(v: &mut [T], size: usize, count: usize) -> Vec<&mut [T]> {
-    if v.is_empty() {
-        (0..count).map(|_| &mut [][..]).collect()
-    } else {
-        v.chunks_mut(size).collect()
+/// An empty vector with the allocation of `v`, for elements of the same
+/// size and alignment: a list of borrowed slices, kept between calls as an
+/// empty `Vec<&'static mut [f64]>`, is filled with slices of a shorter
+/// lifetime for one call and handed back, so the list allocates only
+/// when it grows.
+pub(crate) fn recycle<A, B>(mut v: Vec<A>) -> Vec<B> {
+    const {
+        assert!(
+            std::mem::size_of::<A>() == std::mem::size_of::<B>()
+                && std::mem::align_of::<A>() == std::mem::align_of::<B>()
+        )
+    };
+    v.clear();
+    let mut v = std::mem::ManuallyDrop::new(v);
+    // SAFETY: the pointer and capacity are those of a `Vec<A>`'s allocation;
+    // `B` has the size and alignment of `A`, so it is the allocation of a
+    // `Vec<B>` of that capacity, which the new vector then owns alone (the
+    // old one is not dropped). The length is 0: no `B` is claimed to exist.
+    unsafe { Vec::from_raw_parts(v.as_mut_ptr().cast::<B>(), 0, v.capacity()) }
+}
+
+/// The pieces of the first `n` values of every output for pieces of
+/// `size` particles, into `flat` (cleared first): piece `c` of output `q`
+/// at `c * stride + q`, where `stride` (returned) is the number of outputs,
+/// at least 1 (an empty placeholder per piece where there are none). An
+/// empty output (a value or column not asked for) gives empty pieces.
+pub(crate) fn chunked<'a>(
+    outs: &'a mut [&mut [f64]],
+    n: usize,
+    size: usize,
+    flat: &mut Vec<&'a mut [f64]>,
+) -> usize {
+    let nchunks = n.div_ceil(size);
+    let stride = outs.len().max(1);
+    flat.clear();
+    flat.resize_with(nchunks * stride, Default::default);
+    for (q, o) in outs.iter_mut().enumerate() {
+        let o: &mut [f64] = if o.is_empty() { o } else { &mut o[..n] };
+        for (c, piece) in pieces_of(o, size).take(nchunks).enumerate() {
+            flat[c * stride + q] = piece;
+        }
     }
+    stride
 }
 
 /// The outputs of one batch for a piece of the particles: values of the
@@ -1319,15 +1352,12 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             // buffers (the rows of all outputs, row-major: `nq` per row).
             let bufs = &ws.bufs[..nchunks];
             let bands = &ws.bands[..nchunks];
-            let mut out_rows: Vec<&mut [f64]> = Vec::with_capacity(nq * grid.dims(stagger).1);
-            let mut each: Vec<_> = out.iter_mut().map(|o| o.chunks_mut(nxs)).collect();
-            while let Some(first) = each[0].next() {
-                out_rows.push(first);
-                out_rows.extend(
-                    each[1..]
-                        .iter_mut()
-                        .map(|o| o.next().expect("equal outputs")),
-                );
+            let mut out_rows: Vec<&mut [f64]> = recycle(std::mem::take(&mut ws.rows));
+            out_rows.resize_with(nq * grid.dims(stagger).1, Default::default);
+            for (q, o) in out.iter_mut().enumerate() {
+                for (j, row) in o.chunks_mut(nxs).enumerate() {
+                    out_rows[j * nq + q] = row;
+                }
             }
             out_rows
                 .par_chunks_mut(nq)
@@ -1349,6 +1379,7 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                         }
                     }
                 });
+            ws.rows = recycle(out_rows);
         }
     }
 
@@ -1396,19 +1427,29 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
         if n == 0 {
             return;
         }
+        let (nv, ng) = (out.len(), out_x.len());
         with_reusable(&PREPARED, |prep| {
-            self.prepare(grid, stagger, fields, prep);
-            // Pieces of the particles in parallel.
-            let (v, x, y) = (chunked(out, n), chunked(out_x, n), chunked(out_y, n));
-            v.into_par_iter()
-                .zip(x)
-                .zip(y)
-                .enumerate()
-                .for_each(|(c, ((mut v, mut x), mut y))| {
-                    let r = c * GATHER_CHUNK..n.min((c + 1) * GATHER_CHUNK);
-                    let pos = (&pos.0[r.clone()], &pos.1[r]);
-                    self.gather_prepared(grid, prep, pos, &mut v, grad_from, &mut x, &mut y);
-                });
+            with_reusable(&OUTPUT_PIECES, |lists| {
+                self.prepare(grid, stagger, fields, prep);
+                // Pieces of the particles in parallel, each with its pieces
+                // of the outputs.
+                let [v, x, y] = std::mem::take(lists).map(recycle);
+                let (mut v, mut x, mut y) = (v, x, y);
+                let sv = chunked(out, n, GATHER_CHUNK, &mut v);
+                let sg = chunked(out_x, n, GATHER_CHUNK, &mut x);
+                chunked(out_y, n, GATHER_CHUNK, &mut y);
+                v.par_chunks_mut(sv)
+                    .zip(x.par_chunks_mut(sg))
+                    .zip(y.par_chunks_mut(sg))
+                    .enumerate()
+                    .for_each(|(c, ((v, x), y))| {
+                        let r = c * GATHER_CHUNK..n.min((c + 1) * GATHER_CHUNK);
+                        let pos = (&pos.0[r.clone()], &pos.1[r]);
+                        let (v, x, y) = (&mut v[..nv], &mut x[..ng], &mut y[..ng]);
+                        self.gather_prepared(grid, prep, pos, v, grad_from, x, y);
+                    });
+                *lists = [v, x, y].map(recycle);
+            })
         });
     }
 

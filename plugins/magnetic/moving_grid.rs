@@ -257,28 +257,40 @@ type Quad = [(f64, f64, f64); 4];
 
 impl Markers {
     fn at_nodes(grid: &Grid, a: impl Fn(f64, f64) -> f64) -> Self {
-        let ax = MarkerAxis::new(&grid.x);
-        let ay = MarkerAxis::new(&grid.y);
-        let n = ax.count * ay.count;
         let mut m = Markers {
-            ax,
-            ay,
-            x: Vec::with_capacity(n),
-            y: Vec::with_capacity(n),
-            a: Vec::with_capacity(n),
-            cache: Vec::with_capacity(n),
+            ax: MarkerAxis::new(&grid.x),
+            ay: MarkerAxis::new(&grid.y),
+            x: Vec::new(),
+            y: Vec::new(),
+            a: Vec::new(),
+            cache: Vec::new(),
         };
+        m.place_at_nodes(a);
+        m
+    }
+
+    /// Puts the markers back on the fixed nodes with `A = a(x, y)`, each
+    /// caching the quadrilateral it starts in; the arrays keep their
+    /// allocation (a remap allocates nothing).
+    fn place_at_nodes(&mut self, a: impl Fn(f64, f64) -> f64) {
+        let (ax, ay) = (self.ax, self.ay);
+        let n = ax.count * ay.count;
+        for v in [&mut self.x, &mut self.y, &mut self.a] {
+            v.clear();
+            v.reserve_exact(n);
+        }
+        self.cache.clear();
+        self.cache.reserve_exact(n);
         for j in 0..ay.count {
             for i in 0..ax.count {
                 let (x, y) = (ax.lo + i as f64 * ax.d, ay.lo + j as f64 * ay.d);
-                m.x.push(x);
-                m.y.push(y);
-                m.a.push(a(x, y));
-                m.cache
+                self.x.push(x);
+                self.y.push(y);
+                self.a.push(a(x, y));
+                self.cache
                     .push((i.min(ax.quads() - 1) as i64, j.min(ay.quads() - 1) as i64));
             }
         }
-        m
     }
 
     /// The marker of a resolved column `(i, ox)` and row `(j, oy)`
@@ -511,10 +523,11 @@ fn interpolate(
     let mut cache = std::mem::take(&mut m.cache);
     let mk = &*m;
     next.clone_from(abar);
-    // Marker row j is fixed-node storage row cy + j, columns from cx.
+    // Marker row j is fixed-node storage row cy + j, columns from cx (the
+    // rows cut off before the split: rayon's `skip` would allocate a task).
     let result = cache
         .par_chunks_mut(ax.count)
-        .zip(next.par_chunks_mut(nxn).skip(cy))
+        .zip(next[cy * nxn..].par_chunks_mut(nxn))
         .enumerate()
         .map(|(j, (row, out))| -> Result<usize, usize> {
             let ty = ay.lo + j as f64 * ay.d;
@@ -675,7 +688,7 @@ impl MovingRuntime {
     fn reset(&mut self, grid: &Grid) {
         let abar = &self.abar;
         let mean = self.mean;
-        self.markers = Markers::at_nodes(grid, |x, y| {
+        self.markers.place_at_nodes(|x, y| {
             let i = ((x - grid.x.lo) / grid.x.d).round() as usize + crate::grid::GHOST;
             let j = ((y - grid.y.lo) / grid.y.d).round() as usize + crate::grid::GHOST;
             abar[grid.index(Stagger::Node, i, j)] + mean[0] * y - mean[1] * x

@@ -69,7 +69,12 @@ impl PoissonSolver for ConjugateGradient {
         let unknowns = unknowns(grid);
         let stencil =
             (self.preconditioner == Preconditioner::Ssor).then(|| Stencil::new(grid, &unknowns));
+        let mut unknown = vec![false; grid.len(Stagger::Node)];
+        for &k in &unknowns {
+            unknown[k] = true;
+        }
         Ok(Box::new(CgRuntime {
+            unknown,
             tolerance: self.tolerance,
             max_iterations: self.max_iterations,
             stencil,
@@ -186,6 +191,8 @@ struct CgRuntime {
     tolerance: f64,
     max_iterations: usize,
     unknowns: Vec<usize>,
+    /// Per node storage point: whether it is one of `unknowns`.
+    unknown: Vec<bool>,
     stencil: Option<Stencil>,
     z: Vec<f64>,
     lap: Laplacian,
@@ -215,12 +222,9 @@ impl CgRuntime {
 impl PoissonRuntime for CgRuntime {
     fn solve(&mut self, grid: &Grid, rhs: &[f64], phi: &mut [f64], floor: f64) -> PoissonReport {
         // Zero outside the unknowns (the Dirichlet nodes), ghosts filled.
-        let mut keep = vec![false; phi.len()];
-        for &k in &self.unknowns {
-            keep[k] = true;
-        }
-        for (k, x) in phi.iter_mut().enumerate() {
-            if !keep[k] {
+        assert_eq!(phi.len(), self.unknown.len(), "phi is a node field");
+        for (x, &unknown) in phi.iter_mut().zip(&self.unknown) {
+            if !unknown {
                 *x = 0.0;
             }
         }

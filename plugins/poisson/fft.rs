@@ -42,13 +42,21 @@ impl PoissonSolver for Fft {
                     -4.0 * (sx * cy / (grid.x.d * grid.x.d) + sy * cx / (grid.y.d * grid.y.d));
             }
         }
+        let (fx, ix) = (planner.plan_fft_forward(nx), planner.plan_fft_inverse(nx));
+        let (fy, iy) = (planner.plan_fft_forward(ny), planner.plan_fft_inverse(ny));
+        let scratch = [&fx, &ix, &fy, &iy]
+            .iter()
+            .map(|p| p.get_inplace_scratch_len())
+            .max()
+            .unwrap_or(0);
         Ok(Box::new(FftRuntime {
             nx,
             ny,
-            fx: planner.plan_fft_forward(nx),
-            ix: planner.plan_fft_inverse(nx),
-            fy: planner.plan_fft_forward(ny),
-            iy: planner.plan_fft_inverse(ny),
+            fx,
+            ix,
+            fy,
+            iy,
+            scratch: vec![Complex64::default(); scratch],
             symbol,
             buf: vec![Complex64::default(); nx * ny],
             col: vec![Complex64::default(); ny],
@@ -72,6 +80,8 @@ struct FftRuntime {
     ix: Arc<dyn rustfft::Fft<f64>>,
     fy: Arc<dyn rustfft::Fft<f64>>,
     iy: Arc<dyn rustfft::Fft<f64>>,
+    /// The transforms' work space (so that a solve allocates nothing).
+    scratch: Vec<Complex64>,
     symbol: Vec<f64>,
     buf: Vec<Complex64>,
     col: Vec<Complex64>,
@@ -93,7 +103,7 @@ impl FftRuntime {
             for b in 0..ny {
                 self.col[b] = self.buf[b * nx + a];
             }
-            plan.process(&mut self.col);
+            plan.process_with_scratch(&mut self.col, &mut self.scratch);
             for b in 0..ny {
                 self.buf[b * nx + a] = self.col[b];
             }
@@ -117,7 +127,7 @@ impl PoissonRuntime for FftRuntime {
             }
         }
         for row in self.buf.chunks_exact_mut(nx) {
-            self.fx.process(row);
+            self.fx.process_with_scratch(row, &mut self.scratch);
         }
         self.transform_columns(false);
         // Modes where the symbol vanishes (constant, checkerboard) are not in
@@ -132,7 +142,7 @@ impl PoissonRuntime for FftRuntime {
         }
         self.transform_columns(true);
         for row in self.buf.chunks_exact_mut(nx) {
-            self.ix.process(row);
+            self.ix.process_with_scratch(row, &mut self.scratch);
         }
         let scale = 1.0 / (nx * ny) as f64;
         for b in 0..ny {

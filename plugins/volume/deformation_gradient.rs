@@ -55,6 +55,7 @@ impl VolumeUpdate for DeformationGradient {
         ];
         let det = particles.add_column("J_det", 1.0);
         Ok(Some(Box::new(DeformationRuntime {
+            piece_columns: [j[0], j[1], j[2], j[3], det, vol, v0],
             det,
             velocity: self.velocity,
             centred: [Vec::new(), Vec::new()],
@@ -85,6 +86,9 @@ struct DeformationRuntime {
     j: [Column; 4],
     /// Velocity gradient per particle: ∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y.
     grad: [Vec<f64>; 4],
+    /// The columns of [`VolumePieces::update_piece`]: J (xx, xy, yx, yy),
+    /// det J, V, V⁰.
+    piece_columns: [Column; 7],
 }
 
 impl DeformationRuntime {
@@ -171,9 +175,8 @@ impl VolumeRuntime for DeformationRuntime {
 }
 
 impl VolumePieces for DeformationRuntime {
-    fn columns(&self) -> Vec<Column> {
-        let [a, b, c, d] = self.j;
-        vec![a, b, c, d, self.det, self.vol, self.v0]
+    fn columns(&self) -> &[Column] {
+        &self.piece_columns
     }
 
     fn update_piece(
