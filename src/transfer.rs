@@ -167,6 +167,60 @@ pub struct DepositWorkspace {
     /// The merge's list of output rows, kept empty between calls (see
     /// [`recycle`]).
     rows: Vec<&'static mut [f64]>,
+    /// The merge's chunk rows grouped by output row and the groups (lists
+    /// kept empty between calls), and where each group starts
+    /// ([`band_rows`]).
+    chunk_rows: Vec<&'static mut [f64]>,
+    row_lists: Vec<&'static mut [&'static mut [f64]]>,
+    row_fill: Vec<usize>,
+    /// Whether a deposit began and its merge has not ended: the buffers
+    /// may then hold values (they are all zero otherwise).
+    dirty: bool,
+}
+
+/// The rows (`row_len` values each) of every chunk buffer's band, grouped
+/// by the output row they add to, for `nys` output rows: `per_row[j]`
+/// holds the rows of the chunks whose band covers row `j`, in chunk order
+/// (`flat` holds them all; `fill` is a work array).
+fn band_rows<'a, 'b>(
+    bufs: &'a mut [Vec<f64>],
+    bands: &[(usize, usize)],
+    (row_len, nys): (usize, usize),
+    fill: &mut Vec<usize>,
+    flat: &'b mut Vec<&'a mut [f64]>,
+    per_row: &mut Vec<&'b mut [&'a mut [f64]]>,
+) {
+    // Where each output row's group starts in `flat`.
+    fill.clear();
+    fill.resize(nys + 1, 0);
+    for &(j0, rows) in bands {
+        for f in &mut fill[j0 + 1..j0 + rows + 1] {
+            *f += 1;
+        }
+    }
+    for j in 0..nys {
+        fill[j + 1] += fill[j];
+    }
+    flat.clear();
+    flat.resize_with(fill[nys], Default::default);
+    // Each chunk's rows into their groups, chunk by chunk; `fill[j]` then
+    // ends as the start of group `j + 1`.
+    for (buf, &(j0, rows)) in bufs.iter_mut().zip(bands) {
+        let at = line_offset(buf);
+        let band = &mut buf[at..at + rows * row_len];
+        for (r, row) in band.chunks_exact_mut(row_len).enumerate() {
+            flat[fill[j0 + r]] = row;
+            fill[j0 + r] += 1;
+        }
+    }
+    per_row.clear();
+    let mut rest = &mut flat[..];
+    let mut start = 0;
+    for &end in &fill[..nys] {
+        let (group, tail) = std::mem::take(&mut rest).split_at_mut(end - start);
+        per_row.push(group);
+        (rest, start) = (tail, end);
+    }
 }
 
 /// Whole-array transfer operations of a kernel (object safe).
@@ -787,8 +841,8 @@ const POINTS: usize = 4096;
 /// Returns the copy, which starts on a cache line.
 fn interleave<'a>(fields: &[&[f64]], l: usize, il: &'a mut Vec<f64>) -> &'a [f64] {
     let len = fields[0].len();
-    // Every value is written below: no zeroing first.
-    let il = cache_aligned(il, len * l, false);
+    // Every value of the window is written below.
+    let il = cache_aligned(il, len * l);
     il.par_chunks_mut(l * POINTS)
         .enumerate()
         .for_each(|(c, block)| {
@@ -827,13 +881,12 @@ fn interleave_block<const L: usize>(fields: &[&[f64]], points: Range<usize>, blo
 /// straddles two lines when the points hold a multiple of it.
 const LINE: usize = 8;
 
-/// `buf` grown to hold `len` values from a cache-line boundary (zeros when
-/// `zero`, else whatever it held); returns those. [`cache_aligned_part`]
-/// finds them again while `buf` is not changed.
-fn cache_aligned(buf: &mut Vec<f64>, len: usize, zero: bool) -> &mut [f64] {
-    if zero {
-        buf.clear();
-    }
+/// `buf` grown to hold `len` values from a cache-line boundary; returns
+/// those. They start at [`line_offset`] while `buf` is not changed. Where
+/// `buf` grew, and so may have moved (the boundary with it), the new
+/// values are zero and the old ones keep their place in `buf`, not in the
+/// window: callers keep `buf` all zero, or refill the window.
+fn cache_aligned(buf: &mut Vec<f64>, len: usize) -> &mut [f64] {
     let need = len
         .checked_add(LINE - 1)
         .expect("a buffer that fits in memory");
@@ -842,12 +895,6 @@ fn cache_aligned(buf: &mut Vec<f64>, len: usize, zero: bool) -> &mut [f64] {
     }
     let at = line_offset(buf);
     &mut buf[at..at + len]
-}
-
-/// The `len` values of a buffer filled by [`cache_aligned`].
-fn cache_aligned_part(buf: &[f64], len: usize) -> &[f64] {
-    let at = line_offset(buf);
-    &buf[at..at + len]
 }
 
 /// Values from the start of `buf` to its first cache-line boundary.
@@ -1224,7 +1271,8 @@ impl<S: Spline1D> SplineTransfers<S> {
         let rows = jmax + S::SUPPORT - jmin;
         let len = rows.checked_mul(nxs).and_then(|r| r.checked_mul(l));
         // A slice, so that its address is not reloaded after every store.
-        let buf = cache_aligned(buf, len.expect("a deposit band that fits in memory"), true);
+        // (All zero: see `DepositWorkspace::dirty`.)
+        let buf = cache_aligned(buf, len.expect("a deposit band that fits in memory"));
         let mut st = Stencils::new();
         // The block's source values, interleaved (lanes past the
         // sources stay zero).
@@ -1319,6 +1367,15 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             out.iter().all(|o| o.len() == grid.len(stagger)),
             "every output holds one value per {stagger:?} point of the grid"
         );
+        // The chunk buffers are all zero between deposits (the merge zeroes
+        // what it reads); after a deposit that stopped half way, they are
+        // zeroed here.
+        if ws.dirty {
+            for b in &mut ws.bufs {
+                b.fill(0.0);
+            }
+        }
+        ws.dirty = true;
         for (sources, out) in sources.chunks(BATCH).zip(out.chunks_mut(BATCH)) {
             let nq = sources.len();
             // Four field lanes and four-lane stencils on a processor with
@@ -1350,37 +1407,49 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
             // Each output point sums the chunk buffers in chunk order, row
             // by row, every output of the batch in one pass over the
             // buffers (the rows of all outputs, row-major: `nq` per row).
-            let bufs = &ws.bufs[..nchunks];
-            let bands = &ws.bands[..nchunks];
+            // Each output row's task owns the chunk rows it adds (in chunk
+            // order) and zeroes them once added, while they are in cache.
+            let nys = grid.dims(stagger).1;
             let mut out_rows: Vec<&mut [f64]> = recycle(std::mem::take(&mut ws.rows));
-            out_rows.resize_with(nq * grid.dims(stagger).1, Default::default);
+            out_rows.resize_with(nq * nys, Default::default);
             for (q, o) in out.iter_mut().enumerate() {
                 for (j, row) in o.chunks_mut(nxs).enumerate() {
                     out_rows[j * nq + q] = row;
                 }
             }
+            let (mut flat, mut per_row) = (
+                recycle(std::mem::take(&mut ws.chunk_rows)),
+                recycle(std::mem::take(&mut ws.row_lists)),
+            );
+            band_rows(
+                &mut ws.bufs[..nchunks],
+                &ws.bands[..nchunks],
+                (nxs * l, nys),
+                &mut ws.row_fill,
+                &mut flat,
+                &mut per_row,
+            );
             out_rows
                 .par_chunks_mut(nq)
-                .enumerate()
-                .for_each(|(j, out)| {
+                .zip(per_row.par_iter_mut())
+                .for_each(|(out, srcs)| {
                     for o in out.iter_mut() {
                         o.fill(0.0);
                     }
-                    for (buf, &(j0, rows)) in bufs.iter().zip(bands) {
-                        if j >= j0 && j < j0 + rows {
-                            let buf = cache_aligned_part(buf, rows * nxs * l);
-                            let at = (j - j0) * nxs * l;
-                            let src = &buf[at..at + nxs * l];
-                            for (q, o) in out.iter_mut().enumerate() {
-                                for (d, s) in o.iter_mut().zip(src.chunks_exact(l)) {
-                                    *d += s[q];
-                                }
+                    for src in srcs.iter_mut() {
+                        for (q, o) in out.iter_mut().enumerate() {
+                            for (d, s) in o.iter_mut().zip(src.chunks_exact(l)) {
+                                *d += s[q];
                             }
                         }
+                        src.fill(0.0);
                     }
                 });
+            ws.row_lists = recycle(per_row);
+            ws.chunk_rows = recycle(flat);
             ws.rows = recycle(out_rows);
         }
+        ws.dirty = false;
     }
 
     fn gather(
@@ -1760,6 +1829,10 @@ mod tests {
             let mut y: Vec<f64> = (0..n).map(|_| -0.6 + 1.1 * rnd()).collect();
             y[3 * CHUNK..].sort_by(f64::total_cmp);
             let x: Vec<f64> = (0..n).map(|_| -0.1 + 1.2 * rnd()).collect();
+            // One workspace for every deposit below (lattices, lane counts
+            // and bands change between them): its buffers are zero again
+            // after each merge.
+            let mut ws = DepositWorkspace::default();
             for st in [Stagger::Node, Stagger::Cell] {
                 let plain = Plain::<S>(&grid, st, PhantomData);
                 let len = grid.field(st).len();
@@ -1782,14 +1855,8 @@ mod tests {
                     let mut outs: Vec<Vec<f64>> = (0..nq).map(|_| vec![7.0; len]).collect();
                     let mut refs: Vec<&mut [f64]> =
                         outs.iter_mut().map(|o| o.as_mut_slice()).collect();
-                    t.deposit(
-                        &grid,
-                        st,
-                        (&x, &y),
-                        &sources,
-                        &mut refs,
-                        &mut DepositWorkspace::default(),
-                    );
+                    t.deposit(&grid, st, (&x, &y), &sources, &mut refs, &mut ws);
+                    assert!(!ws.dirty && ws.bufs.iter().flatten().all(|v| v.to_bits() == 0));
                     for (q, o) in outs.iter().enumerate() {
                         let v: Vec<f64> = if q % 2 == 1 {
                             vals[q].iter().zip(&scale).map(|(a, b)| a * b).collect()
@@ -1932,6 +1999,56 @@ mod tests {
             self.0
                 .gather_gradient(grid, stagger, pos, fields, out_x, out_y)
         }
+    }
+
+    /// The chunk buffers are zeroed by the merge that reads them; a
+    /// deposit that stopped before its merge (a panic) leaves its
+    /// workspace marked, and the next deposit zeroes it first.
+    #[test]
+    fn a_deposit_after_one_that_stopped_half_way_is_right() {
+        let t = SplineTransfers::<Quadratic>::default();
+        let grid = Grid::new(
+            Axis::new(16, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+            Axis::new(16, 0.0, 1.0, Boundary::Periodic, Boundary::Periodic),
+        );
+        let n = 2 * CHUNK + 5;
+        let x: Vec<f64> = (0..n).map(|p| (p as f64 * 0.618_034) % 1.0).collect();
+        let y: Vec<f64> = (0..n).map(|p| p as f64 / n as f64).collect();
+        let m: Vec<f64> = (0..n).map(|p| 1.0 + (p % 7) as f64).collect();
+        let deposit_of = |m: &[f64], ws: &mut DepositWorkspace| {
+            let mut out = grid.field(Stagger::Node);
+            let sources = [Source::plain(m)];
+            t.deposit(
+                &grid,
+                Stagger::Node,
+                (&x, &y),
+                &sources,
+                &mut [&mut out],
+                ws,
+            );
+            out
+        };
+        let deposit = |ws: &mut DepositWorkspace| deposit_of(&m, ws);
+        let zero = |ws: &DepositWorkspace| ws.bufs.iter().flatten().all(|v| v.to_bits() == 0);
+        let want = deposit(&mut DepositWorkspace::default());
+        let mut ws = DepositWorkspace::default();
+        assert_eq!(deposit(&mut ws), want);
+        assert!(!ws.dirty && zero(&ws));
+        // A deposit that panics half way (a source shorter than the
+        // positions: its last block is out of range) leaves values in the
+        // buffers, marked.
+        let stopped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            deposit_of(&m[..n - 3], &mut ws)
+        }));
+        assert!(stopped.is_err());
+        assert!(ws.dirty && !zero(&ws));
+        assert_eq!(deposit(&mut ws), want);
+        assert!(!ws.dirty && zero(&ws));
+        // Unmarked, values left in the buffers would count.
+        for b in &mut ws.bufs {
+            b.fill(1.0);
+        }
+        assert_ne!(deposit(&mut ws), want);
     }
 
     /// No fields is nothing to do, not an endless fallback.
