@@ -260,7 +260,12 @@ impl GridSolverRuntime for ExplicitRuntime {
             .zip(s.node_u.par_chunks(nxn).zip(s.node_v.par_chunks(nxn)))
             .for_each(|(w, (u, v))| {
                 for (w, (u, v)) in w.iter_mut().zip(u.iter().zip(v)) {
-                    *w = u.hypot(*v);
+                    // Not `hypot` (a library call, a quarter of
+                    // `stable_dt`'s instructions): the two differ by
+                    // round-off, and
+                    // u² + v² overflows only past 1e154, where the step
+                    // fails either way.
+                    *w = (u * u + v * v).sqrt();
                 }
             });
         let node_speed = &self.speed;
