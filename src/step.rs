@@ -1361,26 +1361,20 @@ struct PieceIncrements {
 }
 
 impl PieceIncrements {
-    /// Sized for a piece of `len` particles and the pass's needs; a buffer
-    /// in use holds room for a whole piece, so it never grows again
-    /// whichever piece its thread ran first.
+    /// Sized for a piece of `len` particles and the pass's needs (heat,
+    /// gradient, push). Sized once for a whole piece on every thread (see
+    /// [`Simulation::interpolate_to_particles`]), the buffers never grow
+    /// again.
     fn resize(&mut self, len: usize, (heat, grad, push): (bool, bool, bool)) {
-        fn fit(a: &mut Vec<f64>, len: usize) {
-            let room = G2P_PIECE.max(len);
-            if len > 0 && a.capacity() < room {
-                a.reserve_exact(room - a.len());
-            }
+        for a in [&mut self.du, &mut self.dv, &mut self.de, &mut self.dq] {
             a.resize(len, 0.0);
         }
-        for a in [&mut self.du, &mut self.dv, &mut self.de, &mut self.dq] {
-            fit(a, len);
-        }
-        fit(&mut self.heat, if heat { len } else { 0 });
+        self.heat.resize(if heat { len } else { 0 }, 0.0);
         for g in &mut self.grad {
-            fit(g, if grad { len } else { 0 });
+            g.resize(if grad { len } else { 0 }, 0.0);
         }
         for a in [&mut self.ul, &mut self.vl] {
-            fit(a, if push { len } else { 0 });
+            a.resize(if push { len } else { 0 }, 0.0);
         }
     }
 }

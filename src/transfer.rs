@@ -1502,8 +1502,7 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
                 self.prepare(grid, stagger, fields, prep);
                 // Pieces of the particles in parallel, each with its pieces
                 // of the outputs.
-                let [v, x, y] = std::mem::take(lists).map(recycle);
-                let (mut v, mut x, mut y) = (v, x, y);
+                let [mut v, mut x, mut y] = std::mem::take(lists).map(recycle);
                 let sv = chunked(out, n, GATHER_CHUNK, &mut v);
                 let sg = chunked(out_x, n, GATHER_CHUNK, &mut x);
                 chunked(out_y, n, GATHER_CHUNK, &mut y);

@@ -55,13 +55,9 @@ impl VolumeUpdate for DeformationGradient {
         ];
         let det = particles.add_column("J_det", 1.0);
         Ok(Some(Box::new(DeformationRuntime {
-            piece_columns: [j[0], j[1], j[2], j[3], det, vol, v0],
-            det,
+            columns: [j[0], j[1], j[2], j[3], det, vol, v0],
             velocity: self.velocity,
             centred: [Vec::new(), Vec::new()],
-            v0,
-            vol,
-            j,
             grad: Default::default(),
         })))
     }
@@ -76,22 +72,21 @@ register_plugin!(
 
 #[derive(Debug)]
 struct DeformationRuntime {
-    /// `det J`, accumulated as the product of the step factors `det(I + Δt ∇u)`.
-    det: Column,
+    /// The particle columns, in the order of [`VolumePieces::update_piece`]:
+    /// J (xx, xy, yx, yy); `det J`, accumulated as the product of the step
+    /// factors `det(I + Δt ∇u)`; V ([`Self::VOLUME`]); V⁰.
+    columns: [Column; 7],
     velocity: GradientVelocity,
     /// Time-centred node velocity (x, y).
     centred: [Vec<f64>; 2],
-    v0: Column,
-    vol: Column,
-    j: [Column; 4],
     /// Velocity gradient per particle: ∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y.
     grad: [Vec<f64>; 4],
-    /// The columns of [`VolumePieces::update_piece`]: J (xx, xy, yx, yy),
-    /// det J, V, V⁰.
-    piece_columns: [Column; 7],
 }
 
 impl DeformationRuntime {
+    /// Where V is among [`Self::columns`].
+    const VOLUME: usize = 5;
+
     /// Fills `grad` with the particle velocity gradient of the chosen grid
     /// velocity: only when the context does not bring it (a cycle of a
     /// user's making, or a test).
@@ -115,7 +110,7 @@ impl DeformationRuntime {
 
 impl VolumeRuntime for DeformationRuntime {
     fn volume_column(&self) -> Column {
-        self.vol
+        self.columns[Self::VOLUME]
     }
 
     fn wants_velocity_gradient(&self) -> Option<GradientVelocity> {
@@ -134,9 +129,7 @@ impl VolumeRuntime for DeformationRuntime {
             self.velocity_gradient(ctx, particles);
         }
         let dt = ctx.dt;
-        let [a, b, c, d] = self.j;
-        let (_, [jxx, jxy, jyx, jyy, jdet, vol, v0]) =
-            particles.split_columns_mut([a, b, c, d, self.det, self.vol, self.v0]);
+        let (_, [jxx, jxy, jyx, jyy, jdet, vol, v0]) = particles.split_columns_mut(self.columns);
         let [gxx, gxy, gyx, gyy] = match given {
             Some(g) => g,
             None => {
@@ -176,7 +169,7 @@ impl VolumeRuntime for DeformationRuntime {
 
 impl VolumePieces for DeformationRuntime {
     fn columns(&self) -> &[Column] {
-        &self.piece_columns
+        &self.columns
     }
 
     fn update_piece(
