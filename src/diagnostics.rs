@@ -163,3 +163,160 @@ pub fn grid_minima(sim: &Simulation) -> GridMinima {
         cell_fill: s.cell_volume.as_ref().map(|_| fmin),
     }
 }
+
+/// Largest `|θ|` the block sine and cosine reduce themselves; larger angles
+/// go to the library's `sin_cos`. Up to it the quadrant count `n` has at
+/// most 17 bits, so `n·PIO2_HI` (33 bits) is exact.
+const SIN_COS_REDUCED: f64 = 1.0e5;
+
+/// Writes `sin θᵢ` and `cos θᵢ` for a block of angles, within about one
+/// unit in the last place of the library's `sin_cos` (the test below
+/// bounds it at 2.5e-16).
+///
+/// A loop over a whole block without a call per element, which the
+/// compiler puts in vector lanes: a per-particle observation (the
+/// Kelvin–Helmholtz mode amplitude) spent more time in `sin_cos` than the
+/// step's grid solve did. The angle is reduced by the nearest multiple of
+/// π/2 (π/2 in two parts, Cody–Waite), the remainder `r` (|r| ≤ π/4) goes
+/// through the Taylor series of sine to `r¹⁷` and of cosine to `r¹⁸` (the
+/// first terms left out are below 1e-19), and the quadrant swaps and signs
+/// the pair. The same bits on every x86-64 processor: a copy compiled for
+/// AVX2 (four lanes, no fused multiply-add) runs where the processor has it.
+pub fn sin_cos_block(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    assert!(sin.len() == theta.len() && cos.len() == theta.len());
+    #[cfg(target_arch = "x86_64")]
+    if crate::transfer::avx2_found() {
+        // SAFETY: the processor has AVX2.
+        unsafe { sin_cos_avx(theta, sin, cos) };
+        return;
+    }
+    sin_cos_lanes(theta, sin, cos);
+}
+
+/// [`sin_cos_lanes`] compiled for AVX2.
+///
+/// # Safety
+/// The processor has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sin_cos_avx(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    sin_cos_lanes(theta, sin, cos);
+}
+
+#[inline(always)]
+fn sin_cos_lanes(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    // π/2 = PIO2_HI + PIO2_LO, PIO2_HI with its low 20 bits zero (fdlibm's
+    // `pio2_1`, `pio2_1t`).
+    const PIO2_HI: f64 = f64::from_bits(0x3ff9_21fb_5440_0000);
+    const PIO2_LO: f64 = f64::from_bits(0x3dd0_b461_1a62_6331);
+    // Adding and taking away 1.5·2⁵² rounds to the nearest integer (|y| < 2⁵¹).
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    /// The Taylor coefficients `-1/first!, +1/(first + 2)!, …` (the
+    /// factorials up to 18! are exact in f64, so each is correctly rounded).
+    const fn series<const N: usize>(first: u32) -> [f64; N] {
+        let mut s = [0.0; N];
+        let mut i = 0;
+        while i < N {
+            let (mut f, mut k) = (1.0, 2);
+            while k <= first + 2 * i as u32 {
+                f *= k as f64;
+                k += 1;
+            }
+            s[i] = if i % 2 == 0 { -1.0 / f } else { 1.0 / f };
+            i += 1;
+        }
+        s
+    }
+    const S: [f64; 8] = series(3);
+    const C: [f64; 9] = series(2);
+    for ((&t, s), c) in theta.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
+        let y = t * std::f64::consts::FRAC_2_PI + ROUND;
+        // y's last two bits are n mod 4 (1.5·2⁵² is a multiple of 4).
+        let q = y.to_bits() & 3;
+        let n = y - ROUND;
+        let r = (t - n * PIO2_HI) - n * PIO2_LO;
+        let r2 = r * r;
+        let mut ps = S[7];
+        for &k in S[..7].iter().rev() {
+            ps = ps * r2 + k;
+        }
+        let mut pc = C[8];
+        for &k in C[..8].iter().rev() {
+            pc = pc * r2 + k;
+        }
+        let sr = r + r * r2 * ps;
+        let cr = 1.0 + r2 * pc;
+        let (a, b) = if q & 1 == 0 { (sr, cr) } else { (cr, sr) };
+        *s = if q & 2 == 0 { a } else { -a };
+        *c = if (q + 1) & 2 == 0 { b } else { -b };
+    }
+    for ((&t, s), c) in theta.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
+        if t.abs() > SIN_COS_REDUCED {
+            (*s, *c) = t.sin_cos();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn block_sine_and_cosine_agree_with_the_library() {
+        // Angles over the fast range (dense near the quadrant boundaries,
+        // where the reduction is at its least accurate), zero, tiny ones,
+        // and past the range, where the library answers.
+        let mut theta = vec![
+            0.0, -0.0, 1e-300, -1e-20, 3e-9, 1e5, -1e5, 2e5, 1e300, -7e17,
+        ];
+        for k in -400..=400 {
+            let q = k as f64 * std::f64::consts::FRAC_PI_2;
+            theta.extend([
+                q,
+                q + 1e-12,
+                q - 1e-12,
+                q + 0.3,
+                q + std::f64::consts::FRAC_PI_4,
+                q - std::f64::consts::FRAC_PI_4,
+            ]);
+        }
+        let mut x = 0.123_456_789f64;
+        for _ in 0..20_000 {
+            x = (x * 3.987_654_321 + 0.271_828).fract();
+            theta.push((x - 0.5) * 200.0);
+            theta.push((x - 0.5) * 2.0e5);
+        }
+        let (mut s, mut c) = (vec![0.0; theta.len()], vec![0.0; theta.len()]);
+        sin_cos_block(&theta, &mut s, &mut c);
+        let mut worst = 0.0f64;
+        for (k, &t) in theta.iter().enumerate() {
+            let (ls, lc) = t.sin_cos();
+            worst = worst.max((s[k] - ls).abs()).max((c[k] - lc).abs());
+            // Small angles keep their relative accuracy too.
+            if t.abs() < 1e-4 {
+                assert!(
+                    (s[k] - ls).abs() <= 1.2e-16 * ls.abs(),
+                    "{t}: {} {ls}",
+                    s[k]
+                );
+            }
+        }
+        // Both are correctly rounded to within an ulp of values ≤ 1, and the
+        // reduction adds |n|·2⁻⁵³·|PIO2_LO|-sized error: 2.5e-16 is 1.1 ulp
+        // at 1.
+        assert!(worst <= 2.5e-16, "worst difference {worst:e}");
+        // The portable loop gives the same bits as the AVX2 copy.
+        let (mut ps, mut pc) = (vec![0.0; theta.len()], vec![0.0; theta.len()]);
+        sin_cos_lanes(&theta, &mut ps, &mut pc);
+        for k in 0..theta.len() {
+            assert_eq!(ps[k].to_bits(), s[k].to_bits(), "sin {}", theta[k]);
+            assert_eq!(pc[k].to_bits(), c[k].to_bits(), "cos {}", theta[k]);
+        }
+        // Beyond the reduced range the library's own answer stands.
+        let t = [1e300, f64::NAN, f64::INFINITY];
+        let (mut s, mut c) = ([0.0; 3], [0.0; 3]);
+        sin_cos_block(&t, &mut s, &mut c);
+        assert_eq!((s[0], c[0]), 1e300f64.sin_cos());
+        assert!(s[1].is_nan() && c[1].is_nan() && s[2].is_nan() && c[2].is_nan());
+    }
+}

@@ -706,7 +706,7 @@ fn avx2() -> bool {
 
 /// Whether the processor has AVX2 (asked once; the answer is cached).
 #[inline]
-fn avx2_found() -> bool {
+pub(crate) fn avx2_found() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
         std::arch::is_x86_feature_detected!("avx2")

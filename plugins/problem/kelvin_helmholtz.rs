@@ -14,6 +14,7 @@
 //! starts to fall).
 
 use crate::checkpoint::{StateError, StateSection};
+use crate::diagnostics::sin_cos_block;
 use crate::error::ScenarioError;
 use crate::exact::vortex_sheet::VortexSheet;
 use crate::plugin::{
@@ -254,18 +255,30 @@ impl KhRuntime {
         // Per half: Σ m v cos, Σ m v sin, Σ m; over fixed chunks of
         // particles in parallel, the chunks' sums added in order (the same
         // bits for any thread count).
+        // The sines and cosines are taken a block at a time, in vector
+        // lanes; the sums stay in particle order.
         const CHUNK: usize = 4096;
+        const BLOCK: usize = 256;
         let partial: Vec<[[f64; 3]; 2]> = (0..p.len().div_ceil(CHUNK))
             .into_par_iter()
             .map(|chunk| {
                 let mut acc = [[0.0f64; 3]; 2];
-                for k in chunk * CHUNK..p.len().min((chunk + 1) * CHUNK) {
-                    let half = usize::from((p.y[k] - self.y0) / self.h >= 0.5);
-                    let (s, c) = (self.k * (p.x[k] - self.x0)).sin_cos();
-                    let a = &mut acc[half];
-                    a[0] += p.m[k] * p.v[k] * c;
-                    a[1] += p.m[k] * p.v[k] * s;
-                    a[2] += p.m[k];
+                let (mut theta, mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
+                let end = p.len().min((chunk + 1) * CHUNK);
+                for start in (chunk * CHUNK..end).step_by(BLOCK) {
+                    let ks = start..end.min(start + BLOCK);
+                    let n = ks.len();
+                    for (t, &x) in theta.iter_mut().zip(&p.x[ks.clone()]) {
+                        *t = self.k * (x - self.x0);
+                    }
+                    sin_cos_block(&theta[..n], &mut sin[..n], &mut cos[..n]);
+                    for (i, k) in ks.enumerate() {
+                        let half = usize::from((p.y[k] - self.y0) / self.h >= 0.5);
+                        let a = &mut acc[half];
+                        a[0] += p.m[k] * p.v[k] * cos[i];
+                        a[1] += p.m[k] * p.v[k] * sin[i];
+                        a[2] += p.m[k];
+                    }
                 }
                 acc
             })
