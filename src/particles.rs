@@ -12,6 +12,26 @@ use rayon::prelude::*;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Column(usize);
 
+/// A particle index in a reordering ([`Particles::permute`]).
+pub trait ParticleIndex: Copy + Send + Sync {
+    /// The index.
+    fn index(self) -> usize;
+}
+
+impl ParticleIndex for usize {
+    #[inline]
+    fn index(self) -> usize {
+        self
+    }
+}
+
+impl ParticleIndex for u32 {
+    #[inline]
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
 /// All particles of a run.
 #[derive(Debug, Clone, Default)]
 pub struct Particles {
@@ -198,9 +218,11 @@ impl Particles {
         ]
     }
 
-    /// Reorders all columns so that new particle `k` is old particle `order[k]`.
-    pub fn permute(&mut self, order: &[usize], scratch: &mut Vec<f64>) {
-        fn apply(c: &mut Vec<f64>, order: &[usize], scratch: &mut Vec<f64>) {
+    /// Reorders all columns so that new particle `k` is old particle
+    /// `order[k]` (indices as `usize`, or as `u32`, half the bytes to read
+    /// for every column).
+    pub fn permute<I: ParticleIndex>(&mut self, order: &[I], scratch: &mut Vec<f64>) {
+        fn apply<I: ParticleIndex>(c: &mut Vec<f64>, order: &[I], scratch: &mut Vec<f64>) {
             const CHUNK: usize = 8192;
             scratch.resize(order.len(), 0.0);
             scratch
@@ -208,7 +230,7 @@ impl Particles {
                 .zip(order.par_chunks(CHUNK))
                 .for_each(|(s, o)| {
                     for (s, &k) in s.iter_mut().zip(o) {
-                        *s = c[k];
+                        *s = c[k.index()];
                     }
                 });
             std::mem::swap(c, scratch);
@@ -288,7 +310,7 @@ mod tests {
         assert_eq!(p.x, vec![0.0, 2.0, 3.0]);
         assert_eq!(p.column(c), &[0.0, 20.0, 30.0]);
         let mut s = Vec::new();
-        p.permute(&[2, 0, 1], &mut s);
+        p.permute(&[2usize, 0, 1], &mut s);
         assert_eq!(p.x, vec![3.0, 0.0, 2.0]);
         assert_eq!(p.column(c), &[30.0, 0.0, 20.0]);
     }

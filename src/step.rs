@@ -137,7 +137,7 @@ struct Scratch {
     /// new order, and a column buffer.
     sort_cell: Vec<u32>,
     sort_offsets: Vec<usize>,
-    sort_order: Vec<usize>,
+    sort_order: Vec<u32>,
     sort_column: Vec<f64>,
     /// The pool size and piece needs (heat, gradient, push) every worker's
     /// piece buffers were last sized for (see
@@ -308,6 +308,7 @@ impl Simulation {
             scratch: Scratch::default(),
             push_in_pass: true,
         };
+        sim.size_sort_buffers();
         sim.refresh_grid().map_err(|e| {
             ScenarioError::invalid("magnetic", e.to_string(), "check the initial field")
         })?;
@@ -369,6 +370,7 @@ impl Simulation {
     pub fn replace_particles(&mut self, particles: crate::particles::Particles) {
         self.particles = particles;
         self.grid_current = false;
+        self.size_sort_buffers();
     }
 
     /// Everything a checkpoint needs to continue this simulation bit for
@@ -775,6 +777,20 @@ impl Simulation {
     /// Reorders the particles by the cell that holds them (row by row; a
     /// stable counting sort, so particles of one cell keep their order and
     /// the result depends on the positions only, never on the thread count).
+    /// Gives the sort's work arrays their size (and their memory pages)
+    /// before the first step: the first sort, else, pays for them inside
+    /// a step, twice the time of a later one at 256² × 4.
+    fn size_sort_buffers(&mut self) {
+        if self.sort_every == 0 {
+            return;
+        }
+        let (n, sc) = (self.particles.len(), &mut self.scratch);
+        sc.sort_cell.resize(n, 0);
+        sc.sort_offsets.resize(self.grid.x.n * self.grid.y.n + 1, 0);
+        sc.sort_order.resize(n, 0);
+        sc.sort_column.resize(n, 0.0);
+    }
+
     fn sort_particles(&mut self) {
         let t0 = Instant::now();
         let sc = &mut self.scratch;
@@ -1379,8 +1395,9 @@ impl PieceIncrements {
     }
 }
 
-// A cell index fits the sort's u32 keys.
+// A cell index and a particle index fit the sort's u32 numbers.
 const _: () = assert!(crate::scenario::MAX_CELLS <= u32::MAX as usize);
+const _: () = assert!(crate::scenario::MAX_PARTICLES <= u32::MAX as usize);
 
 /// The stable counting sort of [`Simulation::sort_particles`]: fills
 /// `order` so that `order[k]` is the old index of the particle that goes
@@ -1391,12 +1408,25 @@ fn order_by_cell(
     (x, y): (&[f64], &[f64]),
     cell: &mut Vec<u32>,
     offsets: &mut Vec<usize>,
-    order: &mut Vec<usize>,
+    order: &mut Vec<u32>,
 ) {
     let (nx, ny) = (g.x.n, g.y.n);
+    // (Scenarios stay far below; this guards particles replaced by hand.)
+    assert!(
+        x.len() <= u32::MAX as usize,
+        "particles numbered in 32 bits"
+    );
     // Positions are inside the domain after the push; the clamp guards the
     // upper edge of a wall (and maps anything else to a valid cell).
-    let cell_of = |v: f64, lo: f64, d: f64, n: usize| (((v - lo) / d) as usize).min(n - 1);
+    // Clamped as a float first, then truncated without `as`'s own checks,
+    // so that the loop runs in vector lanes: the same cells as
+    // `(((v - lo) / d) as usize).min(n - 1)` (NaN and below `lo` give 0).
+    let cell_of = |v: f64, lo: f64, d: f64, n: usize| {
+        let c = ((v - lo) / d).max(0.0).min((n - 1) as f64);
+        // SAFETY: `c` lies in 0..=n - 1 (`max` turns NaN into 0), and n
+        // is at most `MAX_CELLS`, well inside i32.
+        unsafe { c.to_int_unchecked::<i32>() as usize }
+    };
     cell.resize(x.len(), 0);
     cell.par_iter_mut()
         .zip(x.par_iter().zip(y.par_iter()))
@@ -1414,7 +1444,7 @@ fn order_by_cell(
     order.resize(x.len(), 0);
     for (k, &c) in cell.iter().enumerate() {
         let slot = &mut offsets[c as usize];
-        order[*slot] = k;
+        order[*slot] = k as u32;
         *slot += 1;
     }
 }
@@ -1550,7 +1580,11 @@ mod tests {
         assert_eq!(order, vec![3, 6, 2, 0, 1, 4, 5]);
         let mut seen = order.clone();
         seen.sort_unstable();
-        assert_eq!(seen, (0..x.len()).collect::<Vec<_>>(), "a permutation");
+        assert_eq!(
+            seen,
+            (0..x.len() as u32).collect::<Vec<_>>(),
+            "a permutation"
+        );
         order_by_cell(&g, (&[], &[]), &mut c, &mut o, &mut order);
         assert!(order.is_empty());
     }

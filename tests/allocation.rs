@@ -55,11 +55,12 @@ fn allocations(f: impl FnOnce()) -> u64 {
     ALLOCATIONS.load(Relaxed) - before
 }
 
-/// Steps before counting: the buffers grow in the first step or two; the
-/// rest is margin.
-const WARM: usize = 12;
-/// Steps counted: more than the default particle sort interval (10), so a
-/// sort falls inside; the forced remap interval below puts remaps there.
+/// Steps before counting: the buffers grow in the first two steps (the
+/// particle sort's are sized when the simulation is built).
+const WARM: usize = 2;
+/// Steps counted: more than the default particle sort interval (10), so
+/// the run's first sort falls inside; the forced remap interval below puts
+/// the first remaps there too.
 const COUNTED: usize = 16;
 // A multiple of the default sort interval lies among the counted steps.
 const _: () = assert!(WARM / 10 < (WARM + COUNTED) / 10);
