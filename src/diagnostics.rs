@@ -166,12 +166,15 @@ pub fn grid_minima(sim: &Simulation) -> GridMinima {
 
 /// Largest `|θ|` the block sine and cosine reduce themselves; larger angles
 /// go to the library's `sin_cos`. Up to it the quadrant count `n` has at
-/// most 17 bits, so `n·PIO2_HI` (33 bits) is exact.
+/// most 17 bits, so `n·PIO2_HI` (31 significant bits) is exact.
 const SIN_COS_REDUCED: f64 = 1.0e5;
 
-/// Writes `sin θᵢ` and `cos θᵢ` for a block of angles, within about one
-/// unit in the last place of the library's `sin_cos` (the test below
-/// bounds it at 2.5e-16).
+/// Writes `sin θᵢ` and `cos θᵢ` for a block of angles, within 1.2e-16
+/// (absolute) of the library's `sin_cos`, as the test below bounds it: one
+/// unit in the last place of values in [½, 1). Small angles keep their
+/// relative accuracy; near the other zeros, at non-zero multiples of π/2,
+/// the relative error grows (to about 1e-10 next to π), as any reduction
+/// with a two-part π/2 does. Fine for sums like a mode amplitude.
 ///
 /// A loop over a whole block without a call per element, which the
 /// compiler puts in vector lanes: a per-particle observation (the
@@ -205,7 +208,7 @@ unsafe fn sin_cos_avx(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
 
 #[inline(always)]
 fn sin_cos_lanes(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
-    // π/2 = PIO2_HI + PIO2_LO, PIO2_HI with its low 20 bits zero (fdlibm's
+    // π/2 = PIO2_HI + PIO2_LO, PIO2_HI with its low 22 bits zero (fdlibm's
     // `pio2_1`, `pio2_1t`).
     const PIO2_HI: f64 = f64::from_bits(0x3ff9_21fb_5440_0000);
     const PIO2_LO: f64 = f64::from_bits(0x3dd0_b461_1a62_6331);
@@ -251,7 +254,8 @@ fn sin_cos_lanes(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
         *c = if (q + 1) & 2 == 0 { b } else { -b };
     }
     for ((&t, s), c) in theta.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
-        if t.abs() > SIN_COS_REDUCED {
+        // (Zero too, for the sign of sin(-0).)
+        if t.abs() > SIN_COS_REDUCED || t == 0.0 {
             (*s, *c) = t.sin_cos();
         }
     }
@@ -285,6 +289,11 @@ mod tests {
             x = (x * 3.987_654_321 + 0.271_828).fract();
             theta.push((x - 0.5) * 200.0);
             theta.push((x - 0.5) * 2.0e5);
+            theta.push((x - 0.5) * 2.0e-4);
+        }
+        for k in 5..300 {
+            let t = 10f64.powi(-k);
+            theta.extend([t, -t, 3.7 * t]);
         }
         let (mut s, mut c) = (vec![0.0; theta.len()], vec![0.0; theta.len()]);
         sin_cos_block(&theta, &mut s, &mut c);
@@ -301,10 +310,8 @@ mod tests {
                 );
             }
         }
-        // Both are correctly rounded to within an ulp of values ≤ 1, and the
-        // reduction adds |n|·2⁻⁵³·|PIO2_LO|-sized error: 2.5e-16 is 1.1 ulp
-        // at 1.
-        assert!(worst <= 2.5e-16, "worst difference {worst:e}");
+        // One ulp of values in [½, 1) is 1.11e-16, the worst found.
+        assert!(worst <= 1.2e-16, "worst difference {worst:e}");
         // The portable loop gives the same bits as the AVX2 copy.
         let (mut ps, mut pc) = (vec![0.0; theta.len()], vec![0.0; theta.len()]);
         sin_cos_lanes(&theta, &mut ps, &mut pc);
@@ -312,11 +319,13 @@ mod tests {
             assert_eq!(ps[k].to_bits(), s[k].to_bits(), "sin {}", theta[k]);
             assert_eq!(pc[k].to_bits(), c[k].to_bits(), "cos {}", theta[k]);
         }
-        // Beyond the reduced range the library's own answer stands.
-        let t = [1e300, f64::NAN, f64::INFINITY];
-        let (mut s, mut c) = ([0.0; 3], [0.0; 3]);
+        // Beyond the reduced range the library's own answer stands; the
+        // sign of zero is kept.
+        let t = [1e300, f64::NAN, f64::INFINITY, -0.0];
+        let (mut s, mut c) = ([0.0; 4], [0.0; 4]);
         sin_cos_block(&t, &mut s, &mut c);
         assert_eq!((s[0], c[0]), 1e300f64.sin_cos());
         assert!(s[1].is_nan() && c[1].is_nan() && s[2].is_nan() && c[2].is_nan());
+        assert_eq!((s[3].to_bits(), c[3]), ((-0.0f64).to_bits(), 1.0));
     }
 }

@@ -12,9 +12,16 @@ use rayon::prelude::*;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Column(usize);
 
-/// A particle index in a reordering ([`Particles::permute`]).
-pub trait ParticleIndex: Copy + Send + Sync {
-    /// The index.
+mod sealed {
+    pub trait Sealed {}
+    impl Sealed for usize {}
+    impl Sealed for u32 {}
+}
+
+/// A particle index in a reordering ([`Particles::permute`]): `usize` or
+/// `u32` (sealed).
+pub trait ParticleIndex: Copy + Send + Sync + sealed::Sealed {
+    /// The index as `usize`.
     fn index(self) -> usize;
 }
 
@@ -220,7 +227,8 @@ impl Particles {
 
     /// Reorders all columns so that new particle `k` is old particle
     /// `order[k]` (indices as `usize`, or as `u32`, half the bytes to read
-    /// for every column).
+    /// for every column). `order` is a permutation of `0..len()` (an index
+    /// out of range panics; a repeated one duplicates a particle).
     pub fn permute<I: ParticleIndex>(&mut self, order: &[I], scratch: &mut Vec<f64>) {
         fn apply<I: ParticleIndex>(c: &mut Vec<f64>, order: &[I], scratch: &mut Vec<f64>) {
             const CHUNK: usize = 8192;
@@ -355,6 +363,20 @@ mod tests {
                     &want(1.0 + q as f64)[..],
                     "column {q} of {extra}"
                 );
+            }
+            // The same order in u32 moves the columns alike.
+            let mut q = p.clone();
+            let mut r = p.clone();
+            q.permute(&order, &mut s);
+            let order32: Vec<u32> = order.iter().map(|&k| k as u32).collect();
+            r.permute(&order32, &mut s);
+            assert_eq!(
+                (&q.x, &q.e),
+                (&r.x, &r.e),
+                "u32 order, {extra} extra columns"
+            );
+            for &c in &cols {
+                assert_eq!(q.column(c), r.column(c));
             }
         }
     }

@@ -181,12 +181,13 @@ pub struct Simulation {
     pub dt_min: f64,
     /// PIC fraction of the velocity update.
     pub pic_fraction: f64,
-    /// Steps between reorderings of the particles by cell (0: never).
+    /// Steps between reorderings of the particles by cell (0: never). The
+    /// sort's work arrays are sized when the simulation is built, if this
+    /// is not 0 then; set later, the first sort sizes them.
     pub sort_every: u64,
     /// How a cell's pressure work is shared among its particles.
     pub energy_share: EnergyShare,
     /// Whether any side is an outflow (open) boundary.
-    /// Whether any side is an outflow side.
     pub open_boundaries: bool,
     /// Whether `state` describes the particles as they are now.
     grid_current: bool,
@@ -513,6 +514,8 @@ impl Simulation {
         self.particles
             .load(section("particles")?)
             .map_err(named("particles"))?;
+        // (A checkpoint may hold another number of particles than were built.)
+        self.size_sort_buffers();
         self.state.load(section("grid")?).map_err(named("grid"))?;
         self.solver
             .load_state(section("grid_solver")?)
@@ -774,9 +777,6 @@ impl Simulation {
         Ok(dt)
     }
 
-    /// Reorders the particles by the cell that holds them (row by row; a
-    /// stable counting sort, so particles of one cell keep their order and
-    /// the result depends on the positions only, never on the thread count).
     /// Gives the sort's work arrays their size (and their memory pages)
     /// before the first step: the first sort, else, pays for them inside
     /// a step, twice the time of a later one at 256² × 4.
@@ -791,6 +791,9 @@ impl Simulation {
         sc.sort_column.resize(n, 0.0);
     }
 
+    /// Reorders the particles by the cell that holds them (row by row; a
+    /// stable counting sort, so particles of one cell keep their order and
+    /// the result depends on the positions only, never on the thread count).
     fn sort_particles(&mut self) {
         let t0 = Instant::now();
         let sc = &mut self.scratch;
@@ -1411,11 +1414,14 @@ fn order_by_cell(
     order: &mut Vec<u32>,
 ) {
     let (nx, ny) = (g.x.n, g.y.n);
-    // (Scenarios stay far below; this guards particles replaced by hand.)
+    // (Scenarios stay far below; these guard a grid or particles set by
+    // hand, and the conversion in `cell_of`.)
     assert!(
         x.len() <= u32::MAX as usize,
         "particles numbered in 32 bits"
     );
+    let cells = 1..=i32::MAX as usize;
+    assert!(cells.contains(&nx) && cells.contains(&ny) && nx * ny <= u32::MAX as usize);
     // Positions are inside the domain after the push; the clamp guards the
     // upper edge of a wall (and maps anything else to a valid cell).
     // Clamped as a float first, then truncated without `as`'s own checks,
@@ -1423,8 +1429,8 @@ fn order_by_cell(
     // `(((v - lo) / d) as usize).min(n - 1)` (NaN and below `lo` give 0).
     let cell_of = |v: f64, lo: f64, d: f64, n: usize| {
         let c = ((v - lo) / d).max(0.0).min((n - 1) as f64);
-        // SAFETY: `c` lies in 0..=n - 1 (`max` turns NaN into 0), and n
-        // is at most `MAX_CELLS`, well inside i32.
+        // SAFETY: `c` lies in 0..=n - 1 (`max` turns NaN into 0), and
+        // 1 <= n <= i32::MAX (asserted above).
         unsafe { c.to_int_unchecked::<i32>() as usize }
     };
     cell.resize(x.len(), 0);
@@ -1587,6 +1593,25 @@ mod tests {
         );
         order_by_cell(&g, (&[], &[]), &mut c, &mut o, &mut order);
         assert!(order.is_empty());
+        // Off the grid (the push keeps particles on it; the sort maps
+        // anything to a cell), as `(((v - lo) / d) as usize).min(n - 1)`.
+        let odd = [
+            f64::NAN,
+            -0.0,
+            -1.0,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            1e300,
+            1.0,
+            0.999_999,
+        ];
+        let old = |v: f64, n: usize| (((v - 0.0) / (1.0 / n as f64)) as usize).min(n - 1);
+        for &vx in &odd {
+            for &vy in &odd {
+                order_by_cell(&g, (&[vx], &[vy]), &mut c, &mut o, &mut order);
+                assert_eq!(c[0] as usize, old(vy, 2) * 4 + old(vx, 4), "({vx}, {vy})");
+            }
+        }
     }
 
     /// The grid → particle pass gives, bit for bit as plain gathers and the

@@ -62,8 +62,9 @@ const WARM: usize = 2;
 /// the run's first sort falls inside; the forced remap interval below puts
 /// the first remaps there too.
 const COUNTED: usize = 16;
-// A multiple of the default sort interval lies among the counted steps.
-const _: () = assert!(WARM / 10 < (WARM + COUNTED) / 10);
+// The run's first sort (after step 10, the default interval) and its first
+// remaps (every 4 steps, below) lie among the counted steps.
+const _: () = assert!(WARM < 4 && WARM + COUNTED >= 16);
 
 #[test]
 fn a_warm_step_allocates_nothing() {
