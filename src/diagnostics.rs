@@ -55,18 +55,47 @@ impl Totals {
     }
 }
 
-/// Sums over the particles in index order (deterministic).
+/// Particles per chunk of [`totals`].
+const TOTALS_CHUNK: usize = 8192;
+
+/// Sums over the particles: over fixed chunks of [`TOTALS_CHUNK`] in
+/// parallel, each in index order, the chunks' sums added in chunk order
+/// (the same bits for any thread count; up to one chunk, the plain sums
+/// in index order).
 pub fn totals(sim: &Simulation) -> Totals {
+    use rayon::prelude::*;
     let p = &sim.particles;
-    let mut t = Totals::default();
-    for k in 0..p.len() {
-        let m = p.m[k];
-        t.mass += m;
-        t.momentum_x += m * p.u[k];
-        t.momentum_y += m * p.v[k];
-        t.kinetic += 0.5 * m * (p.u[k] * p.u[k] + p.v[k] * p.v[k]);
-        t.internal += m * p.e[k];
+    let chunk = |c: usize| {
+        let mut s = [0.0f64; 5];
+        for k in c * TOTALS_CHUNK..p.len().min((c + 1) * TOTALS_CHUNK) {
+            let m = p.m[k];
+            s[0] += m;
+            s[1] += m * p.u[k];
+            s[2] += m * p.v[k];
+            s[3] += 0.5 * m * (p.u[k] * p.u[k] + p.v[k] * p.v[k]);
+            s[4] += m * p.e[k];
+        }
+        s
+    };
+    let parts: Vec<[f64; 5]> = (0..p.len().div_ceil(TOTALS_CHUNK))
+        .into_par_iter()
+        .map(chunk)
+        .collect();
+    let mut s = [0.0f64; 5];
+    for part in &parts {
+        for (s, v) in s.iter_mut().zip(part) {
+            *s += v;
+        }
     }
+    let [mass, momentum_x, momentum_y, kinetic, internal] = s;
+    let mut t = Totals {
+        mass,
+        momentum_x,
+        momentum_y,
+        kinetic,
+        internal,
+        magnetic: 0.0,
+    };
     if let Some(b) = &sim.state.magnetic {
         t.magnetic = crate::mhd::magnetic_energy(&sim.grid, b);
     }
@@ -264,6 +293,77 @@ fn sin_cos_lanes(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The totals are the chunked sums in order, the same on one thread
+    /// and on two, and within round-off of exact sums.
+    #[test]
+    fn totals_are_chunked_sums_in_order_on_any_thread_count() {
+        use crate::scenario::Scenario;
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/sod.json");
+        let text = std::fs::read_to_string(path).unwrap();
+        // 2.5 chunks of particles, with velocities and energies that vary.
+        let sets = ["grid.nx=80".to_string(), "grid.ny=64".to_string()];
+        let loaded = Scenario::from_text(&text, "sod", &sets).unwrap();
+        let mut sim = Simulation::new(&loaded.scenario).unwrap();
+        let n = sim.particles.len();
+        assert!(n > 2 * TOTALS_CHUNK && n < 3 * TOTALS_CHUNK, "{n}");
+        for k in 0..n {
+            let f = k as f64;
+            sim.particles.u[k] = (f * 0.37).sin();
+            sim.particles.v[k] = (f * 0.11).cos();
+        }
+        let p = &sim.particles;
+        let term = |k: usize| {
+            let m = p.m[k];
+            let (u, v) = (p.u[k], p.v[k]);
+            [m, m * u, m * v, 0.5 * m * (u * u + v * v), m * p.e[k]]
+        };
+        let mut want = [0.0f64; 5];
+        for c in 0..n.div_ceil(TOTALS_CHUNK) {
+            let mut s = [0.0f64; 5];
+            for k in c * TOTALS_CHUNK..n.min((c + 1) * TOTALS_CHUNK) {
+                for (s, t) in s.iter_mut().zip(term(k)) {
+                    *s += t;
+                }
+            }
+            for (w, s) in want.iter_mut().zip(s) {
+                *w += s;
+            }
+        }
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let t = pool.install(|| totals(&sim));
+            let got = [t.mass, t.momentum_x, t.momentum_y, t.kinetic, t.internal];
+            assert_eq!(
+                got.map(f64::to_bits),
+                want.map(f64::to_bits),
+                "{threads} threads"
+            );
+        }
+        // Against sums in a wider accumulator (compensated): round-off only.
+        let t = totals(&sim);
+        let got = [t.mass, t.momentum_x, t.momentum_y, t.kinetic, t.internal];
+        for (q, got) in got.into_iter().enumerate() {
+            let (mut s, mut comp, mut scale) = (0.0f64, 0.0f64, 0.0f64);
+            for k in 0..n {
+                let x = term(k)[q];
+                scale += x.abs();
+                let y = x - comp;
+                let z = s + y;
+                comp = (z - s) - y;
+                s = z;
+            }
+            // n additions, each off by at most half an ulp of the running
+            // sum: n · 2⁻⁵³ of the sum of magnitudes bounds the error.
+            assert!(
+                (got - s).abs() <= n as f64 * f64::EPSILON * 0.5 * scale,
+                "{q}"
+            );
+        }
+    }
 
     #[test]
     fn block_sine_and_cosine_agree_with_the_library() {
