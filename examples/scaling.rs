@@ -14,7 +14,9 @@
 //! configurations once, then again), so that a change of this machine's
 //! speed falls on all of them alike, and prints each cell as best / median
 //! (the highest rate, the lowest times) once all rounds are done; with one
-//! round each row is printed as it is measured.
+//! round each row is printed as it is measured. Each cell's best and
+//! median are its own: a row's best phases may come from different rounds
+//! and need not add up to its best total.
 //!
 //! `--shuffle` puts the particles in random order first (the order of a
 //! well-mixed flow); `--sort-every` overrides `particles.sort_every`.
@@ -181,7 +183,8 @@ fn main() {
     let steps: Vec<u64> = list(&args, "--steps", "10");
     let rounds: Vec<usize> = list(&args, "--rounds", "1");
     let scenes: Vec<String> = list(&args, "--scenes", "kh,ot_moving_grid");
-    let (steps, rounds) = (steps[0], rounds[0].max(1));
+    let (steps, rounds) = (steps[0], rounds[0]);
+    assert!(rounds >= 1, "--rounds: at least 1");
     let shuffle = args.iter().any(|a| a == "--shuffle");
     let sort_every: Option<String> = args
         .iter()

@@ -295,7 +295,7 @@ mod tests {
     use super::*;
 
     /// The totals are the chunked sums in order, the same on one thread
-    /// and on two, and within round-off of exact sums.
+    /// and on two; with one chunk, the plain sums in index order.
     #[test]
     fn totals_are_chunked_sums_in_order_on_any_thread_count() {
         use crate::scenario::Scenario;
@@ -343,26 +343,26 @@ mod tests {
                 "{threads} threads"
             );
         }
-        // Against sums in a wider accumulator (compensated): round-off only.
-        let t = totals(&sim);
-        let got = [t.mass, t.momentum_x, t.momentum_y, t.kinetic, t.internal];
-        for (q, got) in got.into_iter().enumerate() {
-            let (mut s, mut comp, mut scale) = (0.0f64, 0.0f64, 0.0f64);
-            for k in 0..n {
-                let x = term(k)[q];
-                scale += x.abs();
-                let y = x - comp;
-                let z = s + y;
-                comp = (z - s) - y;
-                s = z;
-            }
-            // n additions, each off by at most half an ulp of the running
-            // sum: n · 2⁻⁵³ of the sum of magnitudes bounds the error.
-            assert!(
-                (got - s).abs() <= n as f64 * f64::EPSILON * 0.5 * scale,
-                "{q}"
-            );
+        // One chunk (the default Sod, 4096 particles): the plain sums.
+        let loaded = Scenario::from_text(&text, "sod", &[]).unwrap();
+        let mut sim = Simulation::new(&loaded.scenario).unwrap();
+        let n = sim.particles.len();
+        assert!(n <= TOTALS_CHUNK, "{n}");
+        for k in 0..n {
+            sim.particles.u[k] = (k as f64 * 0.37).sin();
         }
+        let p = &sim.particles;
+        let mut plain = Totals::default();
+        for k in 0..n {
+            let m = p.m[k];
+            plain.mass += m;
+            plain.momentum_x += m * p.u[k];
+            plain.momentum_y += m * p.v[k];
+            plain.kinetic += 0.5 * m * (p.u[k] * p.u[k] + p.v[k] * p.v[k]);
+            plain.internal += m * p.e[k];
+        }
+        let bits = |t: Totals| t.to_array().map(f64::to_bits);
+        assert_eq!(bits(totals(&sim)), bits(plain));
     }
 
     #[test]
