@@ -58,16 +58,38 @@ impl Totals {
 /// Particles per chunk of [`totals`].
 const TOTALS_CHUNK: usize = 8192;
 
+/// Sums `N` quantities over the items `0..len`: fixed chunks of `chunk`
+/// items in parallel, `f` summing one chunk's items (in index order, as a
+/// caller writes it), then the chunks' sums added in chunk order. The same
+/// bits on any thread count; with one chunk, `f`'s own sums.
+pub fn sum_in_chunks<const N: usize>(
+    len: usize,
+    chunk: usize,
+    f: impl Fn(std::ops::Range<usize>) -> [f64; N] + Sync,
+) -> [f64; N] {
+    use rayon::prelude::*;
+    let parts: Vec<[f64; N]> = (0..len.div_ceil(chunk))
+        .into_par_iter()
+        .map(|c| f(c * chunk..len.min((c + 1) * chunk)))
+        .collect();
+    let mut s = [0.0f64; N];
+    for part in &parts {
+        for (s, v) in s.iter_mut().zip(part) {
+            *s += v;
+        }
+    }
+    s
+}
+
 /// Sums over the particles: over fixed chunks of [`TOTALS_CHUNK`] in
 /// parallel, each in index order, the chunks' sums added in chunk order
 /// (the same bits for any thread count; up to one chunk, the plain sums
 /// in index order).
 pub fn totals(sim: &Simulation) -> Totals {
-    use rayon::prelude::*;
     let p = &sim.particles;
-    let chunk = |c: usize| {
+    let s = sum_in_chunks(p.len(), TOTALS_CHUNK, |chunk| {
         let mut s = [0.0f64; 5];
-        for k in c * TOTALS_CHUNK..p.len().min((c + 1) * TOTALS_CHUNK) {
+        for k in chunk {
             let m = p.m[k];
             s[0] += m;
             s[1] += m * p.u[k];
@@ -76,17 +98,7 @@ pub fn totals(sim: &Simulation) -> Totals {
             s[4] += m * p.e[k];
         }
         s
-    };
-    let parts: Vec<[f64; 5]> = (0..p.len().div_ceil(TOTALS_CHUNK))
-        .into_par_iter()
-        .map(chunk)
-        .collect();
-    let mut s = [0.0f64; 5];
-    for part in &parts {
-        for (s, v) in s.iter_mut().zip(part) {
-            *s += v;
-        }
-    }
+    });
     let [mass, momentum_x, momentum_y, kinetic, internal] = s;
     let mut t = Totals {
         mass,

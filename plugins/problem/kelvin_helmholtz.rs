@@ -14,14 +14,13 @@
 //! starts to fall).
 
 use crate::checkpoint::{StateError, StateSection};
-use crate::diagnostics::sin_cos_block;
+use crate::diagnostics::{sin_cos_block, sum_in_chunks};
 use crate::error::ScenarioError;
 use crate::exact::vortex_sheet::VortexSheet;
 use crate::plugin::{
     BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
 };
 use crate::register_plugin;
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
@@ -259,40 +258,30 @@ impl KhRuntime {
         // lanes; the sums stay in particle order.
         const CHUNK: usize = 4096;
         const BLOCK: usize = 256;
-        let partial: Vec<[[f64; 3]; 2]> = (0..p.len().div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|chunk| {
-                let mut acc = [[0.0f64; 3]; 2];
-                let (mut theta, mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
-                let end = p.len().min((chunk + 1) * CHUNK);
-                for start in (chunk * CHUNK..end).step_by(BLOCK) {
-                    let ks = start..end.min(start + BLOCK);
-                    let n = ks.len();
-                    for (t, &x) in theta.iter_mut().zip(&p.x[ks.clone()]) {
-                        *t = self.k * (x - self.x0);
-                    }
-                    sin_cos_block(&theta[..n], &mut sin[..n], &mut cos[..n]);
-                    for (i, k) in ks.enumerate() {
-                        let half = usize::from((p.y[k] - self.y0) / self.h >= 0.5);
-                        let a = &mut acc[half];
-                        a[0] += p.m[k] * p.v[k] * cos[i];
-                        a[1] += p.m[k] * p.v[k] * sin[i];
-                        a[2] += p.m[k];
-                    }
+        // acc[3 h + q]: sum q of half h.
+        let acc = sum_in_chunks(p.len(), CHUNK, |chunk| {
+            let mut acc = [0.0f64; 6];
+            let (mut theta, mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
+            let end = chunk.end;
+            for start in chunk.step_by(BLOCK) {
+                let ks = start..end.min(start + BLOCK);
+                let n = ks.len();
+                for (t, &x) in theta.iter_mut().zip(&p.x[ks.clone()]) {
+                    *t = self.k * (x - self.x0);
                 }
-                acc
-            })
-            .collect();
-        let mut acc = [[0.0f64; 3]; 2];
-        for part in &partial {
-            for (a, b) in acc.iter_mut().zip(part) {
-                for (a, b) in a.iter_mut().zip(b) {
-                    *a += b;
+                sin_cos_block(&theta[..n], &mut sin[..n], &mut cos[..n]);
+                for (i, k) in ks.enumerate() {
+                    let half = usize::from((p.y[k] - self.y0) / self.h >= 0.5);
+                    let a = &mut acc[3 * half..3 * half + 3];
+                    a[0] += p.m[k] * p.v[k] * cos[i];
+                    a[1] += p.m[k] * p.v[k] * sin[i];
+                    a[2] += p.m[k];
                 }
             }
-        }
-        let amp = |a: [f64; 3]| 2.0 * a[0].hypot(a[1]) / a[2].max(f64::MIN_POSITIVE);
-        ((amp(acc[0]).powi(2) + amp(acc[1]).powi(2)) / 2.0).sqrt()
+            acc
+        });
+        let amp = |a: &[f64]| 2.0 * a[0].hypot(a[1]) / a[2].max(f64::MIN_POSITIVE);
+        ((amp(&acc[..3]).powi(2) + amp(&acc[3..]).powi(2)) / 2.0).sqrt()
     }
 
     /// The fit's time span: inside `fit_window`, from the first time `A`

@@ -141,19 +141,16 @@ impl VolumeRuntime for DeformationRuntime {
         // pass would be.
         const C: usize = 4096;
         let n = jxx.len();
-        let mut chunks: Vec<Vec<&mut [f64]>> = (0..n.div_ceil(C)).map(|_| Vec::new()).collect();
-        for col in [jxx, jxy, jyx, jyy, jdet, vol, v0] {
-            for (chunk, piece) in chunks.iter_mut().zip(col.chunks_mut(C)) {
-                chunk.push(piece);
-            }
-        }
-        let bad = chunks
-            .into_par_iter()
+        let mut columns: [&mut [f64]; 7] = [jxx, jxy, jyx, jyy, jdet, vol, v0];
+        let mut pieces = Vec::new();
+        let stride = crate::transfer::chunked(&mut columns, n, C, &mut pieces);
+        let bad = pieces
+            .par_chunks_mut(stride)
             .enumerate()
-            .filter_map(|(c, mut columns)| {
+            .filter_map(|(c, columns)| {
                 let r = c * C..n.min((c + 1) * C);
                 let g = [&gxx[r.clone()], &gxy[r.clone()], &gyx[r.clone()], &gyy[r]];
-                self.update_piece(dt, c * C, g, &mut columns)
+                self.update_piece(dt, c * C, g, columns)
             })
             .min_by_key(|(k, _)| *k);
         if let Some((k, det)) = bad {
