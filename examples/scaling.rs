@@ -114,7 +114,7 @@ fn measure(loaded: &Scenario, threads: usize, steps: u64, shuffle: bool) -> (usi
                 order.swap(k, (s % (k as u64 + 1)) as usize);
             }
             let mut p = sim.particles.clone();
-            p.permute(&order, &mut Vec::new());
+            p.permute(&order, &mut flipmhd::particles::ColumnBuf::new());
             sim.replace_particles(p);
             sim.refresh_grid().expect("projection");
         }

@@ -87,15 +87,26 @@ pub fn sum_in_chunks<const N: usize>(
 /// in index order).
 pub fn totals(sim: &Simulation) -> Totals {
     let p = &sim.particles;
+    let (mass, u, v, e) = (
+        p.m.as_slice(),
+        p.u.as_slice(),
+        p.v.as_slice(),
+        p.e.as_slice(),
+    );
     let s = sum_in_chunks(p.len(), TOTALS_CHUNK, |chunk| {
         let mut s = [0.0f64; 5];
-        for k in chunk {
-            let m = p.m[k];
+        let (mass, u, v, e) = (
+            &mass[chunk.clone()],
+            &u[chunk.clone()],
+            &v[chunk.clone()],
+            &e[chunk],
+        );
+        for (((&m, &u), &v), &e) in mass.iter().zip(u).zip(v).zip(e) {
             s[0] += m;
-            s[1] += m * p.u[k];
-            s[2] += m * p.v[k];
-            s[3] += 0.5 * m * (p.u[k] * p.u[k] + p.v[k] * p.v[k]);
-            s[4] += m * p.e[k];
+            s[1] += m * u;
+            s[2] += m * v;
+            s[3] += 0.5 * m * (u * u + v * v);
+            s[4] += m * e;
         }
         s
     });

@@ -8,6 +8,9 @@
 
 use rayon::prelude::*;
 
+mod column_buf;
+pub use column_buf::ColumnBuf;
+
 /// Handle to a plugin-owned column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Column(usize);
@@ -39,26 +42,47 @@ impl ParticleIndex for u32 {
     }
 }
 
-/// All particles of a run.
-#[derive(Debug, Clone, Default)]
+/// All particles of a run. Each column is a [`ColumnBuf`] of a class of
+/// its own (x, y, u, v, m, e are classes 0 to 5, plugin columns 6 on), so
+/// that a loop over several columns at one index never touches addresses
+/// that agree modulo 4 KiB (see [`ColumnBuf`]).
+#[derive(Debug, Clone)]
 pub struct Particles {
     /// Position x.
-    pub x: Vec<f64>,
+    pub x: ColumnBuf,
     /// Position y.
-    pub y: Vec<f64>,
+    pub y: ColumnBuf,
     /// Velocity x.
-    pub u: Vec<f64>,
+    pub u: ColumnBuf,
     /// Velocity y.
-    pub v: Vec<f64>,
+    pub v: ColumnBuf,
     /// Mass (fixed).
-    pub m: Vec<f64>,
+    pub m: ColumnBuf,
     /// Specific internal energy.
-    pub e: Vec<f64>,
+    pub e: ColumnBuf,
     names: Vec<&'static str>,
-    extra: Vec<Vec<f64>>,
+    extra: Vec<ColumnBuf>,
+}
+
+impl Default for Particles {
+    fn default() -> Self {
+        Self {
+            x: ColumnBuf::with_class(0),
+            y: ColumnBuf::with_class(1),
+            u: ColumnBuf::with_class(2),
+            v: ColumnBuf::with_class(3),
+            m: ColumnBuf::with_class(4),
+            e: ColumnBuf::with_class(5),
+            names: Vec::new(),
+            extra: Vec::new(),
+        }
+    }
 }
 
 impl Particles {
+    /// The class of the first plugin column ([`Particles::add_column`]).
+    const FIRST_PLUGIN_CLASS: usize = 6;
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.x.len()
@@ -85,7 +109,9 @@ impl Particles {
     /// Adds a plugin column filled with `value`, returning its handle.
     pub fn add_column(&mut self, name: &'static str, value: f64) -> Column {
         self.names.push(name);
-        self.extra.push(vec![value; self.len()]);
+        let mut c = ColumnBuf::with_class(Self::FIRST_PLUGIN_CLASS + self.extra.len());
+        c.resize(self.len(), value);
+        self.extra.push(c);
         Column(self.extra.len() - 1)
     }
 
@@ -147,12 +173,8 @@ impl Particles {
 
     /// Keeps the particles for which `keep[p]` is true, in order.
     pub fn retain(&mut self, keep: &[bool]) {
-        fn filter(c: &mut Vec<f64>, keep: &[bool]) {
-            let mut k = keep.iter();
-            c.retain(|_| *k.next().unwrap_or(&true));
-        }
         for c in self.every_column_mut() {
-            filter(c, keep);
+            c.retain_where(keep);
         }
     }
 
@@ -187,21 +209,24 @@ impl Particles {
             ));
         }
         let n = saved.f64s("x")?.len();
+        // Every column is read (and its length checked) before any is
+        // replaced, so a failed load leaves the store as it was.
         let mut columns = Vec::new();
         for (name, _) in self.fluid_columns() {
-            columns.push(saved.f64s_of_len(name, n)?.to_vec());
+            columns.push(saved.f64s_of_len(name, n)?);
         }
-        for name in &self.names {
-            columns.push(saved.f64s_of_len(&format!("column.{name}"), n)?.to_vec());
+        let plugin: Vec<String> = self.names.iter().map(|n| format!("column.{n}")).collect();
+        for name in &plugin {
+            columns.push(saved.f64s_of_len(name, n)?);
         }
         for (c, saved) in self.every_column_mut().zip(columns) {
-            *c = saved;
+            c.assign(saved);
         }
         Ok(())
     }
 
     /// Every column, fluid then plugin, in order.
-    fn every_column_mut(&mut self) -> impl Iterator<Item = &mut Vec<f64>> {
+    fn every_column_mut(&mut self) -> impl Iterator<Item = &mut ColumnBuf> {
         [
             &mut self.x,
             &mut self.y,
@@ -212,6 +237,26 @@ impl Particles {
         ]
         .into_iter()
         .chain(self.extra.iter_mut())
+    }
+
+    /// Makes `scratch` ready for [`Particles::permute`]: if a column has
+    /// its class, it takes the smallest class no column has, and it holds
+    /// [`Particles::len`] values. What `permute` does first; done ahead (at
+    /// build), a sort then allocates nothing.
+    pub fn fit_scratch(&self, scratch: &mut ColumnBuf) {
+        let taken = |class: usize| self.every_column().any(|c| c.class() == class);
+        if taken(scratch.class()) {
+            let free = (0..).find(|&k| !taken(k)).expect("a free class");
+            scratch.set_class(free);
+        }
+        scratch.resize(self.len(), 0.0);
+    }
+
+    /// Every column, fluid then plugin, in order.
+    fn every_column(&self) -> impl Iterator<Item = &ColumnBuf> {
+        [&self.x, &self.y, &self.u, &self.v, &self.m, &self.e]
+            .into_iter()
+            .chain(&self.extra)
     }
 
     fn fluid_columns(&self) -> [(&'static str, &[f64]); 6] {
@@ -229,20 +274,27 @@ impl Particles {
     /// `order[k]` (indices as `usize`, or as `u32`, half the bytes to read
     /// for every column). `order` is a permutation of `0..len()` (an index
     /// out of range panics; a repeated one duplicates a particle).
-    pub fn permute<I: ParticleIndex>(&mut self, order: &[I], scratch: &mut Vec<f64>) {
-        fn apply<I: ParticleIndex>(c: &mut Vec<f64>, order: &[I], scratch: &mut Vec<f64>) {
+    ///
+    /// Each column is gathered into `scratch`, and the two buffers swap;
+    /// `scratch` is first fitted ([`Particles::fit_scratch`]). Pass the
+    /// same one each time: the columns and it then keep their distinct
+    /// classes, and a fitted scratch allocates nothing.
+    pub fn permute<I: ParticleIndex>(&mut self, order: &[I], scratch: &mut ColumnBuf) {
+        fn apply<I: ParticleIndex>(c: &mut ColumnBuf, order: &[I], scratch: &mut ColumnBuf) {
             const CHUNK: usize = 8192;
             scratch.resize(order.len(), 0.0);
+            let from = c.as_slice();
             scratch
                 .par_chunks_mut(CHUNK)
                 .zip(order.par_chunks(CHUNK))
                 .for_each(|(s, o)| {
                     for (s, &k) in s.iter_mut().zip(o) {
-                        *s = c[k.index()];
+                        *s = from[k.index()];
                     }
                 });
             std::mem::swap(c, scratch);
         }
+        self.fit_scratch(scratch);
         for c in self.every_column_mut() {
             apply(c, order, scratch);
         }
@@ -257,7 +309,7 @@ impl Particles {
 /// If two of `cols` are the same column, or one is not a column of `extra`
 /// (`what` names the caller).
 fn distinct_columns<'a>(
-    extra: &'a mut [Vec<f64>],
+    extra: &'a mut [ColumnBuf],
     cols: &[Column],
     out: &mut [&'a mut [f64]],
     what: &str,
@@ -317,10 +369,52 @@ mod tests {
         p.retain(&[true, false, true, true, false]);
         assert_eq!(p.x, vec![0.0, 2.0, 3.0]);
         assert_eq!(p.column(c), &[0.0, 20.0, 30.0]);
-        let mut s = Vec::new();
+        let mut s = ColumnBuf::new();
         p.permute(&[2usize, 0, 1], &mut s);
         assert_eq!(p.x, vec![3.0, 0.0, 2.0]);
         assert_eq!(p.column(c), &[30.0, 0.0, 20.0]);
+    }
+
+    /// A store's columns start at distinct offsets within their pages (see
+    /// `ColumnBuf`), and keep distinct ones, the sort's scratch buffer
+    /// among them, through sorts, filtering and cloning.
+    #[test]
+    fn columns_keep_distinct_page_offsets() {
+        fn distinct(p: &Particles, scratch: Option<&ColumnBuf>, what: &str) {
+            let mut offsets: Vec<usize> = p
+                .every_column()
+                .chain(scratch)
+                .map(|c| c.page_offset())
+                .collect();
+            let n = offsets.len();
+            assert!(offsets.iter().all(|o| o % 64 == 0), "{what}: {offsets:?}");
+            offsets.sort_unstable();
+            offsets.dedup();
+            assert_eq!(offsets.len(), n, "{what}: distinct");
+        }
+        let mut p = Particles::default();
+        for name in ["a", "b", "c"] {
+            p.add_column(name, 1.0);
+        }
+        let n = 5000;
+        for k in 0..n {
+            p.push(k as f64, 0.0, 0.0, 0.0, 1.0, 1.0);
+        }
+        distinct(&p, None, "built");
+        let order: Vec<u32> = (0..n as u32).rev().collect();
+        let mut scratch = ColumnBuf::new();
+        for round in 0..3 {
+            p.permute(&order, &mut scratch);
+            distinct(&p, Some(&scratch), &format!("sort {round}"));
+        }
+        // A fresh scratch (class 0, which a column has) takes a free class.
+        let mut other = ColumnBuf::new();
+        p.permute(&order, &mut other);
+        distinct(&p, Some(&other), "another scratch");
+        let keep: Vec<bool> = (0..n).map(|k| k % 2 == 0).collect();
+        p.retain(&keep);
+        distinct(&p, None, "filtered");
+        distinct(&p.clone(), None, "cloned");
     }
 
     /// Every column, the plugin columns too, moves as the order says, over
@@ -330,7 +424,7 @@ mod tests {
         let n = 20_000;
         // A scrambled order: k ↦ 7919 k mod n is a bijection (gcd 1).
         let order: Vec<usize> = (0..n).map(|k| k * 7919 % n).collect();
-        let mut s = Vec::new();
+        let mut s = ColumnBuf::new();
         for extra in [0, 3] {
             let mut p = Particles::default();
             let names = ["a", "b", "c", "d", "e", "f"];

@@ -138,7 +138,7 @@ struct Scratch {
     sort_cell: Vec<u32>,
     sort_offsets: Vec<usize>,
     sort_order: Vec<u32>,
-    sort_column: Vec<f64>,
+    sort_column: crate::particles::ColumnBuf,
     /// The pool size and piece needs (heat, gradient, push) every worker's
     /// piece buffers were last sized for (see
     /// [`Simulation::interpolate_to_particles`]).
@@ -788,7 +788,7 @@ impl Simulation {
         sc.sort_cell.resize(n, 0);
         sc.sort_offsets.resize(self.grid.x.n * self.grid.y.n + 1, 0);
         sc.sort_order.resize(n, 0);
-        sc.sort_column.resize(n, 0.0);
+        self.particles.fit_scratch(&mut sc.sort_column);
     }
 
     /// Reorders the particles by the cell that holds them (row by row; a

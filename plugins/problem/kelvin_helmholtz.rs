@@ -259,6 +259,12 @@ impl KhRuntime {
         const CHUNK: usize = 4096;
         const BLOCK: usize = 256;
         // acc[3 h + q]: sum q of half h.
+        let (x, y, m, v) = (
+            p.x.as_slice(),
+            p.y.as_slice(),
+            p.m.as_slice(),
+            p.v.as_slice(),
+        );
         let acc = sum_in_chunks(p.len(), CHUNK, |chunk| {
             let mut acc = [0.0f64; 6];
             let (mut theta, mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
@@ -266,16 +272,17 @@ impl KhRuntime {
             for start in chunk.step_by(BLOCK) {
                 let ks = start..end.min(start + BLOCK);
                 let n = ks.len();
-                for (t, &x) in theta.iter_mut().zip(&p.x[ks.clone()]) {
+                for (t, &x) in theta.iter_mut().zip(&x[ks.clone()]) {
                     *t = self.k * (x - self.x0);
                 }
                 sin_cos_block(&theta[..n], &mut sin[..n], &mut cos[..n]);
-                for (i, k) in ks.enumerate() {
-                    let half = usize::from((p.y[k] - self.y0) / self.h >= 0.5);
+                let (y, m, v) = (&y[ks.clone()], &m[ks.clone()], &v[ks]);
+                for i in 0..n {
+                    let half = usize::from((y[i] - self.y0) / self.h >= 0.5);
                     let a = &mut acc[3 * half..3 * half + 3];
-                    a[0] += p.m[k] * p.v[k] * cos[i];
-                    a[1] += p.m[k] * p.v[k] * sin[i];
-                    a[2] += p.m[k];
+                    a[0] += m[i] * v[i] * cos[i];
+                    a[1] += m[i] * v[i] * sin[i];
+                    a[2] += m[i];
                 }
             }
             acc
