@@ -8,7 +8,7 @@
 
 use rayon::prelude::*;
 
-mod column_buf;
+pub mod column_buf;
 pub use column_buf::ColumnBuf;
 
 /// Handle to a plugin-owned column.
@@ -43,9 +43,12 @@ impl ParticleIndex for u32 {
 }
 
 /// All particles of a run. Each column is a [`ColumnBuf`] of a class of
-/// its own (x, y, u, v, m, e are classes 0 to 5, plugin columns 6 on), so
-/// that a loop over several columns at one index never touches addresses
-/// that agree modulo 4 KiB (see [`ColumnBuf`]).
+/// its own, so that a loop over several columns at one index never touches
+/// addresses that agree modulo 4 KiB (see [`column_buf`]): x, y, u, v, m, e
+/// start as classes 0 to 5 and each plugin column takes the smallest class
+/// no column has. A sort ([`Particles::permute`]) moves the classes round
+/// among the columns and its scratch buffer, so after one a column's class
+/// is another's, but the classes stay distinct.
 #[derive(Debug, Clone)]
 pub struct Particles {
     /// Position x.
@@ -80,9 +83,6 @@ impl Default for Particles {
 }
 
 impl Particles {
-    /// The class of the first plugin column ([`Particles::add_column`]).
-    const FIRST_PLUGIN_CLASS: usize = 6;
-
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.x.len()
@@ -109,7 +109,7 @@ impl Particles {
     /// Adds a plugin column filled with `value`, returning its handle.
     pub fn add_column(&mut self, name: &'static str, value: f64) -> Column {
         self.names.push(name);
-        let mut c = ColumnBuf::with_class(Self::FIRST_PLUGIN_CLASS + self.extra.len());
+        let mut c = ColumnBuf::with_class(self.free_class());
         c.resize(self.len(), value);
         self.extra.push(c);
         Column(self.extra.len() - 1)
@@ -242,14 +242,22 @@ impl Particles {
     /// Makes `scratch` ready for [`Particles::permute`]: if a column has
     /// its class, it takes the smallest class no column has, and it holds
     /// [`Particles::len`] values. What `permute` does first; done ahead (at
-    /// build), a sort then allocates nothing.
+    /// build), a sort then allocates nothing. (So a caller that swaps in
+    /// another store, or a column, should fit its scratch again:
+    /// `Simulation::replace_particles` does.)
     pub fn fit_scratch(&self, scratch: &mut ColumnBuf) {
-        let taken = |class: usize| self.every_column().any(|c| c.class() == class);
-        if taken(scratch.class()) {
-            let free = (0..).find(|&k| !taken(k)).expect("a free class");
-            scratch.set_class(free);
+        if self.every_column().any(|c| c.class() == scratch.class()) {
+            // Its values are the next sort's to overwrite: none to move.
+            *scratch = ColumnBuf::with_class(self.free_class());
         }
         scratch.resize(self.len(), 0.0);
+    }
+
+    /// The smallest class no column has.
+    fn free_class(&self) -> usize {
+        (0..)
+            .find(|&k| self.every_column().all(|c| c.class() != k))
+            .expect("fewer columns than classes")
     }
 
     /// Every column, fluid then plugin, in order.
@@ -411,6 +419,13 @@ mod tests {
         let mut other = ColumnBuf::new();
         p.permute(&order, &mut other);
         distinct(&p, Some(&other), "another scratch");
+        // A column added after sorts takes a class no column has; the
+        // scratch, which then shares it, is given another at the next sort.
+        let late = p.add_column("late", 2.0);
+        distinct(&p, None, "a column added late");
+        p.permute(&order, &mut other);
+        distinct(&p, Some(&other), "sorted after a column was added");
+        assert_eq!(p.column(late), &vec![2.0; n][..]);
         let keep: Vec<bool> = (0..n).map(|k| k % 2 == 0).collect();
         p.retain(&keep);
         distinct(&p, None, "filtered");

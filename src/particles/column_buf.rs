@@ -1,27 +1,30 @@
 //! The storage of one particle column: a `Vec<f64>` whose first value is
 //! placed at a chosen offset within its 4 KiB page.
 //!
-//! A column of more than a few thousand particles is its own `mmap`
+//! A large column (past glibc's `mmap` threshold: 128 KiB, 16 384 values, at
+//! first, higher once large blocks have been freed) is its own `mmap`
 //! allocation, and every such allocation starts at the same offset within
 //! a page (16 bytes past a page boundary with glibc). A loop over several
 //! columns at the same index then reads and writes addresses that agree
 //! modulo 4096: the core's loads wait on stores to other columns that only
-//! look the same (4K aliasing), and when the columns are also a power of two
-//! apart (a 2²² particle run) they fight over the same cache sets. Measured
-//! on the seven-column deformation-gradient update at 1024² × 4 particles
-//! (docs/performance.md), the volume phase took 12.6 ns per particle against
-//! 5.5 at 1000² × 4.
+//! look the same (4K aliasing), and when the columns are also a power of
+//! two apart (a 2²² particle run) they fight over the same cache sets.
+//! Measured on the seven-column deformation-gradient update
+//! (docs/performance.md, "The eleventh session"), the volume phase took
+//! 12.6 ns per particle-step at 1024² × 4 particles against 5.5 at
+//! 1000² × 4, and 5.0 at 1024² × 4 once the columns were placed.
 //!
 //! Each buffer therefore has a *class*, and starts at its class's offset:
-//! class `c` at `(9 c mod 64) × 64` bytes past a page boundary, so any 64
-//! successive classes take distinct offsets, 576 bytes apart, each a
-//! multiple of the 64-byte cache line (a column is also line-aligned). The
-//! particle store gives each of its columns a class of its own
-//! ([`super::Particles`]); a buffer keeps its class when it grows, when it is
-//! cloned, and when the sort swaps it with its scratch buffer, so the
-//! columns' offsets stay distinct. A buffer of fewer than [`PLACED_FROM`]
-//! values is not placed (it lives in the allocator's heap, at its own
-//! offsets).
+//! class `c` at `(9 c mod 64) × 64` bytes past a page boundary. Each offset
+//! is a multiple of the 64-byte cache line (a column is line-aligned too);
+//! any 64 successive classes take distinct offsets; and any 7 successive
+//! classes are at least 9 lines (576 bytes) apart modulo the page (classes
+//! `c` and `c + 7` are one line apart). The particle store gives each of
+//! its columns a class of its own ([`crate::particles::Particles`]); a
+//! buffer keeps its class when it grows, when it is cloned, and when the
+//! sort swaps it with its scratch buffer, so the columns' offsets stay
+//! distinct. A buffer whose capacity is below [`PLACED_FROM`] values is not
+//! placed (it lives in the allocator's heap, at its own offsets).
 
 /// The page size whose offsets are chosen.
 const PAGE: usize = 4096;
@@ -29,9 +32,9 @@ const PAGE: usize = 4096;
 const PAGE_VALUES: usize = PAGE / std::mem::size_of::<f64>();
 /// The capacity (in values) from which a buffer is placed.
 pub const PLACED_FROM: usize = 1024;
-/// The stride between successive buffers' offsets, in cache lines: 9 is
-/// prime to the 64 lines of a page, so 64 successive buffers take 64
-/// distinct offsets.
+/// The stride between successive classes' offsets, in cache lines: 9 is
+/// prime to the 64 lines of a page, so 64 successive classes take 64
+/// distinct offsets, and 7 × 9 < 64 keeps 7 successive ones 9 lines apart.
 const STRIDE_LINES: usize = 9;
 
 /// The offset of class `class` within its page, in bytes.
@@ -39,9 +42,11 @@ fn offset_of(class: usize) -> usize {
     (class % (PAGE / 64) * STRIDE_LINES % (PAGE / 64)) * 64
 }
 
-/// One particle column's values (see the module documentation). Derefs to
-/// `[f64]`; grows like a `Vec`, placing its buffer again when it must
-/// reallocate.
+/// One particle column's values, placed at its class's offset within its
+/// page (see the module documentation). Derefs to `[f64]`; `push` grows
+/// the capacity by doubling, as a `Vec`'s, while `resize` and `assign`
+/// reserve exactly what they need; a buffer that must reallocate is placed
+/// again.
 #[derive(Default)]
 pub struct ColumnBuf {
     /// `start` values of padding, then the column. Every method keeps
@@ -71,9 +76,11 @@ impl ColumnBuf {
     }
 
     /// Gives the buffer class `class`, moving its values to that class's
-    /// offset if it is placed.
+    /// offset if it is placed there no longer.
     pub fn set_class(&mut self, class: usize) {
-        if class != self.class {
+        let moved = offset_of(class) != offset_of(self.class);
+        self.class = class;
+        if moved && self.buf.capacity() >= PLACED_FROM {
             *self = Self::placed(self.buf.capacity() - self.start, self, class);
         }
     }
@@ -91,7 +98,11 @@ impl ColumnBuf {
                 class,
             };
         }
-        let mut buf: Vec<f64> = Vec::with_capacity(capacity + PAGE_VALUES);
+        let mut buf: Vec<f64> = Vec::with_capacity(
+            capacity
+                .checked_add(PAGE_VALUES)
+                .expect("ColumnBuf capacity overflow"),
+        );
         // An f64 allocation is 8-byte aligned, and the offset wanted is a
         // multiple of 64, so the padding is a whole number of values.
         let at = buf.as_ptr() as usize % PAGE;
@@ -102,11 +113,24 @@ impl ColumnBuf {
     }
 
     /// Makes room for `n` values in all, placing the buffer again (and
-    /// moving the values) if it must grow.
-    fn reserve_total(&mut self, n: usize) {
-        if self.start + n > self.buf.capacity() {
+    /// moving the values) if it must grow; returns `start + n`, the
+    /// length of `buf` that holds `n` values.
+    ///
+    /// # Panics
+    /// If `start + n` overflows (as `Vec` panics on a capacity overflow):
+    /// wrapping would let `buf` shrink below `start`.
+    fn reserve_total(&mut self, n: usize) -> usize {
+        let total = self
+            .start
+            .checked_add(n)
+            .expect("ColumnBuf capacity overflow");
+        if total > self.buf.capacity() {
             *self = Self::placed(n, self, self.class);
+            // The new padding is below a page, and `placed` reserved a
+            // page beyond `n`, so this cannot overflow.
+            return self.start + n;
         }
+        total
     }
 
     /// The column's values.
@@ -132,15 +156,15 @@ impl ColumnBuf {
     pub fn push(&mut self, value: f64) {
         let n = self.len();
         if self.start + n == self.buf.capacity() {
-            self.reserve_total((2 * n).max(8));
+            self.reserve_total(n.saturating_mul(2).max(8));
         }
         self.buf.push(value);
     }
 
     /// Sets the length to `n`, filling new values with `value`.
     pub fn resize(&mut self, n: usize, value: f64) {
-        self.reserve_total(n);
-        self.buf.resize(self.start + n, value);
+        let total = self.reserve_total(n);
+        self.buf.resize(total, value);
     }
 
     /// Replaces the values by `data`.
@@ -245,7 +269,8 @@ mod tests {
     use super::*;
 
     /// Any 64 successive classes take 64 distinct line-aligned offsets,
-    /// 576 bytes apart (modulo the page) from one to the next.
+    /// 576 bytes apart (modulo the page) from one to the next, and any 7
+    /// are at least 576 bytes apart.
     #[test]
     fn successive_offsets_are_distinct_and_line_aligned() {
         for first in [0, 1, 63, 64, 1000, usize::MAX - 70] {
@@ -257,6 +282,14 @@ mod tests {
             seen.sort_unstable();
             seen.dedup();
             assert_eq!(seen.len(), 64, "from {first}");
+            // Any 7 successive classes: at least 9 lines apart, each pair.
+            let window: Vec<usize> = (first..first + 7).map(offset_of).collect();
+            for a in &window {
+                for b in window.iter().filter(|b| *b != a) {
+                    let d = (a + PAGE - b) % PAGE;
+                    assert!(d.min(PAGE - d) >= 9 * 64, "from {first}: {a} {b}");
+                }
+            }
         }
     }
 
@@ -279,8 +312,35 @@ mod tests {
             assert_eq!(c.page_offset(), offset_of(class + 1));
             assert_eq!((c.class(), &c), (class + 1, &before), "values kept");
         }
-        let small = ColumnBuf::from(&[1.0, 2.0][..]);
-        assert_eq!(small.as_slice(), &[1.0, 2.0]);
+        let mut small = ColumnBuf::from(&[1.0, 2.0][..]);
+        assert_eq!((small.as_slice(), small.start), (&[1.0, 2.0][..], 0));
+        small.set_class(3);
+        assert_eq!((small.as_slice(), small.start), (&[1.0, 2.0][..], 0));
+        // Empty buffers, placed or not, stay empty through every method.
+        for mut e in [ColumnBuf::with_class(5), {
+            let mut c = ColumnBuf::new();
+            c.resize(4000, 1.0);
+            c.resize(0, 0.0);
+            c
+        }] {
+            e.assign(&[]);
+            e.set_class(9);
+            e.retain_where(&[false]);
+            assert!(e.is_empty());
+            e.push(1.5);
+            assert_eq!(e.as_slice(), &[1.5]);
+        }
+    }
+
+    /// A length past what memory can hold panics, as a `Vec`'s does,
+    /// rather than wrapping the length below the padding.
+    #[test]
+    #[should_panic(expected = "capacity overflow")]
+    fn resize_past_the_address_space_panics() {
+        let mut c = ColumnBuf::with_class(1);
+        c.resize(5000, 0.0);
+        assert!(c.start > 0 || offset_of(1) == c.page_offset());
+        c.resize(usize::MAX, 0.0);
     }
 
     /// Growing, resizing, assigning and filtering keep the values a `Vec`
@@ -295,7 +355,7 @@ mod tests {
             assert_eq!(c.len(), v.len());
         }
         assert_eq!(c, v);
-        assert_eq!(c.page_offset() % 64, 0, "placed once past the threshold");
+        assert_eq!(c.page_offset(), offset_of(0), "placed past the threshold");
         c.resize(3500, -1.0);
         v.resize(3500, -1.0);
         assert_eq!(c, v);
