@@ -10,6 +10,12 @@
 //! layers from the interior before a stencil reads them.
 
 use crate::transfer::KernelLanes;
+use rayon::prelude::*;
+
+/// Rows per parallel task in [`Grid::fold`] and [`Grid::fill`]'s row
+/// passes: each row's work is a few values at its ends, so a task needs
+/// many rows to outweigh its scheduling.
+const ROWS_PER_TASK: usize = 64;
 use serde::{Deserialize, Serialize};
 
 /// Ghost layers on each side of every field (enough for the cubic B-spline).
@@ -265,14 +271,18 @@ impl Grid {
         let my = self.y.map(stagger);
         let sx = normal == Some(0);
         let sy = normal == Some(1);
-        for j in 0..nys {
-            let row = &mut f[j * nxs..(j + 1) * nxs];
-            for &(s, t, sign) in mx {
-                let v = row[s];
-                row[t] += if sx { sign * v } else { v };
-                row[s] = 0.0;
-            }
-        }
+        // The rows are independent: in parallel, a few dozen to a task
+        // (each touches only its two ends).
+        f[..nys * nxs]
+            .par_chunks_exact_mut(nxs)
+            .with_min_len(ROWS_PER_TASK)
+            .for_each(|row| {
+                for &(s, t, sign) in mx {
+                    let v = row[s];
+                    row[t] += if sx { sign * v } else { v };
+                    row[s] = 0.0;
+                }
+            });
         for &(s, t, sign) in my {
             for i in 0..nxs {
                 let v = f[s * nxs + i];
@@ -290,11 +300,13 @@ impl Grid {
         let my = self.y.map(stagger);
         let sx = normal == Some(0);
         let sy = normal == Some(1);
-        for row in f.chunks_exact_mut(nxs) {
-            for &(s, t, sign) in mx {
-                row[s] = if sx { sign * row[t] } else { row[t] };
-            }
-        }
+        f.par_chunks_exact_mut(nxs)
+            .with_min_len(ROWS_PER_TASK)
+            .for_each(|row| {
+                for &(s, t, sign) in mx {
+                    row[s] = if sx { sign * row[t] } else { row[t] };
+                }
+            });
         for &(s, t, sign) in my {
             let (src, dst) = if t < s {
                 let (a, b) = f.split_at_mut(s * nxs);

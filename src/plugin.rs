@@ -15,6 +15,7 @@ use crate::grid::Grid;
 use crate::particles::{Column, Particles};
 use crate::state::GridState;
 use crate::transfer::Transfers;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::fmt::Debug;
@@ -157,8 +158,14 @@ impl GradientVelocity {
                     (&mut *cu, (&state.node_u, &state.node_ul)),
                     (&mut *cv, (&state.node_v, &state.node_vl)),
                 ] {
-                    c.clear();
-                    c.extend(n.iter().zip(l).map(|(a, b)| 0.5 * (a + b)));
+                    c.resize(n.len(), 0.0);
+                    c.par_chunks_mut(4096)
+                        .zip(n.par_chunks(4096).zip(l.par_chunks(4096)))
+                        .for_each(|(c, (n, l))| {
+                            for (c, (a, b)) in c.iter_mut().zip(n.iter().zip(l)) {
+                                *c = 0.5 * (a + b);
+                            }
+                        });
                 }
                 [cu, cv]
             }
