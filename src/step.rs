@@ -1441,17 +1441,90 @@ fn order_by_cell(
         });
     offsets.clear();
     offsets.resize(nx * ny + 1, 0);
-    for &c in cell.iter() {
-        offsets[c as usize + 1] += 1;
-    }
-    for k in 1..offsets.len() {
-        offsets[k] += offsets[k - 1];
-    }
     order.resize(x.len(), 0);
-    for (k, &c) in cell.iter().enumerate() {
-        let slot = &mut offsets[c as usize];
-        order[*slot] = k as u32;
-        *slot += 1;
+    counting_sort(cell, offsets, order, rayon::current_num_threads());
+}
+
+/// The most parts [`counting_sort`] splits the cells into.
+const SORT_PARTS: usize = 8;
+
+/// The stable counting sort of particles by `cell`: `order` lists the
+/// particles of cell 0 in index order, then those of cell 1, and so on.
+/// `offsets` comes in zeroed (one more entry than cells) and leaves holding
+/// each cell's end in `order`, then the particle count (as the serial sort
+/// leaves it).
+///
+/// The cells are cut into `parts` ranges (at most [`SORT_PARTS`]) worked on
+/// in parallel: each part scans every particle in index order and counts,
+/// then places, only those of its own cells, into its own stretch of
+/// `order`. So the result is the one serial order whatever `parts` is, and
+/// nothing is allocated.
+fn counting_sort(cell: &[u32], offsets: &mut [usize], order: &mut [u32], parts: usize) {
+    let ncell = offsets.len() - 1;
+    let parts = parts.clamp(1, SORT_PARTS).min(ncell.max(1));
+    // Part p owns cells bounds[p]..bounds[p + 1].
+    let bounds: [usize; SORT_PARTS + 1] = std::array::from_fn(|p| p.min(parts) * ncell / parts);
+    let (counts, _) = offsets.split_at_mut(ncell);
+    // Counts: offsets[c] counts cell c (shifted down by one from the
+    // serial layout, so that each part's counts are its own slice).
+    let mut own: [&mut [usize]; SORT_PARTS] = Default::default();
+    split_at_bounds(counts, &bounds[..=parts], &mut own);
+    let mut totals = [0usize; SORT_PARTS];
+    own[..parts]
+        .par_iter_mut()
+        .zip(totals[..parts].par_iter_mut())
+        .enumerate()
+        .for_each(|(p, (counts, total))| {
+            let (lo, hi) = (bounds[p], bounds[p + 1]);
+            for &c in cell {
+                let c = c as usize;
+                if (lo..hi).contains(&c) {
+                    counts[c - lo] += 1;
+                }
+            }
+            // Turned into each cell's first slot within the part.
+            let mut run = 0;
+            for n in counts.iter_mut() {
+                (*n, run) = (run, run + *n);
+            }
+            *total = run;
+        });
+    // Each part's stretch of `order`, and the places.
+    let mut starts = [0usize; SORT_PARTS + 1];
+    for p in 0..parts {
+        starts[p + 1] = starts[p] + totals[p];
+    }
+    let mut stretches: [&mut [u32]; SORT_PARTS] = Default::default();
+    split_at_bounds(order, &starts[..=parts], &mut stretches);
+    own[..parts]
+        .par_iter_mut()
+        .zip(stretches[..parts].par_iter_mut())
+        .enumerate()
+        .for_each(|(p, (slots, out))| {
+            let (lo, hi) = (bounds[p], bounds[p + 1]);
+            for (k, &c) in cell.iter().enumerate() {
+                let c = c as usize;
+                if (lo..hi).contains(&c) {
+                    let slot = &mut slots[c - lo];
+                    out[*slot] = k as u32;
+                    *slot += 1;
+                }
+            }
+            // Each slot now ends its cell within the part: made global.
+            for s in slots.iter_mut() {
+                *s += starts[p];
+            }
+        });
+    offsets[ncell] = cell.len();
+}
+
+/// Cuts `s` at `bounds` (rising, the first 0 and the last `s.len()`) into
+/// `out[..bounds.len() - 1]`.
+fn split_at_bounds<'a, T>(mut s: &'a mut [T], bounds: &[usize], out: &mut [&'a mut [T]]) {
+    for (p, w) in bounds.windows(2).enumerate() {
+        let (head, tail) = std::mem::take(&mut s).split_at_mut(w[1] - w[0]);
+        out[p] = head;
+        s = tail;
     }
 }
 
@@ -1566,6 +1639,41 @@ fn load_particles(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn counting_sort_is_the_stable_order_for_any_number_of_parts() {
+        // Keys clustered as a sorted run's are (most particles near their
+        // place), plus strays, over grids of 1, 3 and 97 cells.
+        for ncell in [1usize, 3, 97] {
+            let n = 5000;
+            let mut s: u64 = 12345;
+            let cell: Vec<u32> = (0..n)
+                .map(|k| {
+                    s ^= s << 13;
+                    s ^= s >> 7;
+                    s ^= s << 17;
+                    let near = k * ncell / n + (s % 3) as usize;
+                    (if s.is_multiple_of(17) { s as usize } else { near } % ncell) as u32
+                })
+                .collect();
+            let mut want: Vec<u32> = (0..n as u32).collect();
+            want.sort_by_key(|&k| cell[k as usize]);
+            let mut ends = vec![0usize; ncell + 1];
+            for &c in &cell {
+                ends[c as usize] += 1;
+            }
+            for c in 1..ncell {
+                ends[c] += ends[c - 1];
+            }
+            ends[ncell] = n;
+            for parts in 1..=SORT_PARTS + 2 {
+                let (mut offsets, mut order) = (vec![0; ncell + 1], vec![0; n]);
+                counting_sort(&cell, &mut offsets, &mut order, parts);
+                assert_eq!(order, want, "{ncell} cells, {parts} parts");
+                assert_eq!(offsets, ends, "{ncell} cells, {parts} parts");
+            }
+        }
+    }
 
     #[test]
     fn particles_are_ordered_by_cell_stably() {

@@ -7,12 +7,13 @@
 //! a page (16 bytes past a page boundary with glibc). A loop over several
 //! columns at the same index then reads and writes addresses that agree
 //! modulo 4096: the core's loads wait on stores to other columns that only
-//! look the same (4K aliasing), and when the columns are also a power of
-//! two apart (a 2²² particle run) they fight over the same cache sets.
+//! look the same (4K aliasing); with a power-of-two particle count (2²² at
+//! 1024² × 4, the columns then 32 MiB + 4 KiB apart) it is far worse.
 //! Measured on the seven-column deformation-gradient update
 //! (docs/performance.md, "The eleventh session"), the volume phase took
 //! 12.6 ns per particle-step at 1024² × 4 particles against 5.5 at
-//! 1000² × 4, and 5.0 at 1024² × 4 once the columns were placed.
+//! 1000² × 4 (best of two rounds), and 4.9 at 1024² × 4 once the columns
+//! were placed (best of three).
 //!
 //! Each buffer therefore has a *class*, and starts at its class's offset:
 //! class `c` at `(9 c mod 64) × 64` bytes past a page boundary. Each offset
