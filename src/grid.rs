@@ -11,12 +11,12 @@
 
 use crate::transfer::KernelLanes;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 /// Rows per parallel task in [`Grid::fold`] and [`Grid::fill`]'s row
 /// passes: each row's work is a few values at its ends, so a task needs
 /// many rows to outweigh its scheduling.
 const ROWS_PER_TASK: usize = 64;
-use serde::{Deserialize, Serialize};
 
 /// Ghost layers on each side of every field (enough for the cubic B-spline).
 pub const GHOST: usize = 2;

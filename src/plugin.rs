@@ -158,6 +158,7 @@ impl GradientVelocity {
                     (&mut *cu, (&state.node_u, &state.node_ul)),
                     (&mut *cv, (&state.node_v, &state.node_vl)),
                 ] {
+                    debug_assert_eq!(n.len(), l.len(), "node fields of one lattice");
                     c.resize(n.len(), 0.0);
                     c.par_chunks_mut(4096)
                         .zip(n.par_chunks(4096).zip(l.par_chunks(4096)))

@@ -1454,7 +1454,8 @@ const SORT_PARTS: usize = 8;
 /// each cell's end in `order`, then the particle count (as the serial sort
 /// leaves it).
 ///
-/// The cells are cut into `parts` ranges (at most [`SORT_PARTS`]) worked on
+/// The cells are cut into `parts` ranges (at least 1, at most
+/// [`SORT_PARTS`], at most one per cell) worked on
 /// in parallel: each part scans every particle in index order and counts,
 /// then places, only those of its own cells, into its own stretch of
 /// `order`. So the result is the one serial order whatever `parts` is, and
@@ -1494,6 +1495,13 @@ fn counting_sort(cell: &[u32], offsets: &mut [usize], order: &mut [u32], parts: 
     for p in 0..parts {
         starts[p + 1] = starts[p] + totals[p];
     }
+    // (A key past the last cell would be counted by no part and leave the
+    // end of `order` unwritten; the serial sort's indexing panicked.)
+    assert_eq!(
+        starts[parts],
+        cell.len(),
+        "every cell key below the cell count"
+    );
     let mut stretches: [&mut [u32]; SORT_PARTS] = Default::default();
     split_at_bounds(order, &starts[..=parts], &mut stretches);
     own[..parts]
@@ -1643,9 +1651,15 @@ mod tests {
     #[test]
     fn counting_sort_is_the_stable_order_for_any_number_of_parts() {
         // Keys clustered as a sorted run's are (most particles near their
-        // place), plus strays, over grids of 1, 3 and 97 cells.
-        for ncell in [1usize, 3, 97] {
-            let n = 5000;
+        // place), plus strays, over grids of 1, 3 and 97 cells; then with
+        // empty cells and empty parts, and with no particles at all.
+        for (ncell, n, gaps) in [
+            (1usize, 5000, false),
+            (3, 5000, false),
+            (97, 5000, false),
+            (97, 5000, true),
+            (97, 0, false),
+        ] {
             let mut s: u64 = 12345;
             let cell: Vec<u32> = (0..n)
                 .map(|k| {
@@ -1653,7 +1667,15 @@ mod tests {
                     s ^= s >> 7;
                     s ^= s << 17;
                     let near = k * ncell / n + (s % 3) as usize;
-                    (if s.is_multiple_of(17) { s as usize } else { near } % ncell) as u32
+                    let key = if s.is_multiple_of(17) {
+                        s as usize
+                    } else {
+                        near
+                    };
+                    // Gaps: only the even cells below 30, so the odd cells
+                    // and, with 4 or more parts, whole parts are empty.
+                    let c = key % ncell;
+                    (if gaps { c % 30 / 2 * 2 } else { c }) as u32
                 })
                 .collect();
             let mut want: Vec<u32> = (0..n as u32).collect();
