@@ -13,9 +13,9 @@ use crate::transfer::KernelLanes;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// Rows per parallel task in [`Grid::fold`] and [`Grid::fill`]'s row
-/// passes: each row's work is a few values at its ends, so a task needs
-/// many rows to outweigh its scheduling.
+/// The fewest rows a parallel task takes in [`Grid::fold`] and
+/// [`Grid::fill`]'s row passes: each row's work is a few values at its
+/// ends, so a task needs many rows to outweigh its scheduling.
 const ROWS_PER_TASK: usize = 64;
 
 /// Ghost layers on each side of every field (enough for the cubic B-spline).
@@ -271,8 +271,8 @@ impl Grid {
         let my = self.y.map(stagger);
         let sx = normal == Some(0);
         let sy = normal == Some(1);
-        // The rows are independent: in parallel, a few dozen to a task
-        // (each touches only its two ends).
+        // The rows are independent: in parallel, at least ROWS_PER_TASK to
+        // a task (each touches only its two ends).
         f[..nys * nxs]
             .par_chunks_exact_mut(nxs)
             .with_min_len(ROWS_PER_TASK)

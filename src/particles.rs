@@ -255,9 +255,11 @@ impl Particles {
 
     /// The smallest class no column has.
     fn free_class(&self) -> usize {
-        (0..)
-            .find(|&k| self.every_column().all(|c| c.class() != k))
-            .expect("fewer columns than classes")
+        let mut k = 0;
+        while self.every_column().any(|c| c.class() == k) {
+            k += 1;
+        }
+        k
     }
 
     /// Every column, fluid then plugin, in order.
@@ -284,9 +286,9 @@ impl Particles {
     /// out of range panics; a repeated one duplicates a particle).
     ///
     /// Each column is gathered into `scratch`, and the two buffers swap;
-    /// `scratch` is first fitted ([`Particles::fit_scratch`]). Pass the
-    /// same one each time: the columns and it then keep their distinct
-    /// classes, and a fitted scratch allocates nothing.
+    /// `scratch` is first fitted ([`Particles::fit_scratch`]), so the
+    /// classes stay distinct whatever scratch is passed. Pass the same one
+    /// each time and, once fitted, it allocates nothing.
     pub fn permute<I: ParticleIndex>(&mut self, order: &[I], scratch: &mut ColumnBuf) {
         fn apply<I: ParticleIndex>(c: &mut ColumnBuf, order: &[I], scratch: &mut ColumnBuf) {
             const CHUNK: usize = 8192;

@@ -1459,8 +1459,15 @@ const SORT_PARTS: usize = 8;
 /// in parallel: each part scans every particle in index order and counts,
 /// then places, only those of its own cells, into its own stretch of
 /// `order`. So the result is the one serial order whatever `parts` is, and
-/// nothing is allocated.
+/// nothing is allocated. The price is that every part reads every key
+/// (twice): the passes' reads grow with the number of parts, while only
+/// the counting and the scattered writes are shared out. With two threads
+/// that beats the serial pass (docs/performance.md, the eleventh session);
+/// per-part counts of particle chunks would scale further, at the cost of
+/// a count array per part.
 fn counting_sort(cell: &[u32], offsets: &mut [usize], order: &mut [u32], parts: usize) {
+    debug_assert!(offsets.iter().all(|&o| o == 0), "offsets come in zeroed");
+    debug_assert_eq!(order.len(), cell.len());
     let ncell = offsets.len() - 1;
     let parts = parts.clamp(1, SORT_PARTS).min(ncell.max(1));
     // Part p owns cells bounds[p]..bounds[p + 1].
@@ -1529,6 +1536,7 @@ fn counting_sort(cell: &[u32], offsets: &mut [usize], order: &mut [u32], parts: 
 /// Cuts `s` at `bounds` (rising, the first 0 and the last `s.len()`) into
 /// `out[..bounds.len() - 1]`.
 fn split_at_bounds<'a, T>(mut s: &'a mut [T], bounds: &[usize], out: &mut [&'a mut [T]]) {
+    debug_assert_eq!(bounds.last(), Some(&s.len()));
     for (p, w) in bounds.windows(2).enumerate() {
         let (head, tail) = std::mem::take(&mut s).split_at_mut(w[1] - w[0]);
         out[p] = head;

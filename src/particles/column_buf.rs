@@ -16,7 +16,10 @@
 //! were placed (best of three).
 //!
 //! Each buffer therefore has a *class*, and starts at its class's offset:
-//! class `c` at `(9 c mod 64) × 64` bytes past a page boundary. Each offset
+//! class `c` at `(9 c mod 64) × 64` bytes past a page boundary. (So class
+//! 0 sits 16 bytes from where every unplaced large `Vec`, such as the
+//! step's work arrays, starts; shifting every class by 4 lines was tried
+//! and measured no different.) Each offset
 //! is a multiple of the 64-byte cache line (a column is line-aligned too);
 //! any 64 successive classes take distinct offsets; and any 7 successive
 //! classes are at least 9 lines (576 bytes) apart modulo the page (classes
@@ -24,7 +27,9 @@
 //! its columns a class of its own ([`crate::particles::Particles`]); a
 //! buffer keeps its class when it grows, when it is cloned, and when the
 //! sort swaps it with its scratch buffer, so the columns' offsets stay
-//! distinct. A buffer whose capacity is below [`PLACED_FROM`] values is not
+//! distinct. (Each sort moves the classes round by one buffer, so which
+//! two columns sit 9 lines apart, and which two one line, changes from
+//! sort to sort.) A buffer whose capacity is below [`PLACED_FROM`] values is not
 //! placed (it lives in the allocator's heap, at its own offsets).
 
 /// The page size whose offsets are chosen.
@@ -77,8 +82,10 @@ impl ColumnBuf {
     }
 
     /// Gives the buffer class `class`, moving its values to that class's
-    /// offset if it is placed there no longer.
-    pub fn set_class(&mut self, class: usize) {
+    /// offset if it is placed there no longer (the tests' way to move a
+    /// buffer; the store makes new ones with [`Self::with_class`]).
+    #[cfg(test)]
+    fn set_class(&mut self, class: usize) {
         let moved = offset_of(class) != offset_of(self.class);
         self.class = class;
         if moved && self.buf.capacity() >= PLACED_FROM {
@@ -259,7 +266,9 @@ impl PartialEq<[f64]> for ColumnBuf {
 }
 
 impl From<&[f64]> for ColumnBuf {
-    /// A copy of `data`, of class 0.
+    /// A copy of `data`, of class 0 (the class `Particles` gives `x`:
+    /// assigned to a store's column, it shares that class until the next
+    /// sort's scratch takes it).
     fn from(data: &[f64]) -> Self {
         Self::placed(data.len(), data, 0)
     }
