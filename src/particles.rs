@@ -215,9 +215,8 @@ impl Particles {
         for (name, _) in self.fluid_columns() {
             columns.push(saved.f64s_of_len(name, n)?);
         }
-        let plugin: Vec<String> = self.names.iter().map(|n| format!("column.{n}")).collect();
-        for name in &plugin {
-            columns.push(saved.f64s_of_len(name, n)?);
+        for name in &self.names {
+            columns.push(saved.f64s_of_len(&format!("column.{name}"), n)?);
         }
         for (c, saved) in self.every_column_mut().zip(columns) {
             c.assign(saved);

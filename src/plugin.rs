@@ -159,9 +159,10 @@ impl GradientVelocity {
                     (&mut *cv, (&state.node_v, &state.node_vl)),
                 ] {
                     debug_assert_eq!(n.len(), l.len(), "node fields of one lattice");
+                    const CHUNK: usize = 4096;
                     c.resize(n.len(), 0.0);
-                    c.par_chunks_mut(4096)
-                        .zip(n.par_chunks(4096).zip(l.par_chunks(4096)))
+                    c.par_chunks_mut(CHUNK)
+                        .zip(n.par_chunks(CHUNK).zip(l.par_chunks(CHUNK)))
                         .for_each(|(c, (n, l))| {
                             for (c, (a, b)) in c.iter_mut().zip(n.iter().zip(l)) {
                                 *c = 0.5 * (a + b);
