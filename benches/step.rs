@@ -7,8 +7,8 @@
 //! `cargo bench --bench step` (`-- scaling` for that group alone).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use flipmhd::cycle::Simulation;
 use flipmhd::scenario::Scenario;
-use flipmhd::step::Simulation;
 use std::path::Path;
 
 fn scene(n: usize, volume: &str) -> Simulation {

@@ -4,8 +4,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use flipmhd::grid::{Axis, Boundary, Grid, Stagger};
-use flipmhd::plugin::Kernel;
 use flipmhd::plugins::kernel::BSpline;
+use flipmhd::plugins::kernel::Kernel;
 use flipmhd::transfer::{DepositWorkspace, Source};
 
 fn lattice(n: usize) -> (Vec<f64>, Vec<f64>) {

@@ -3,10 +3,10 @@
 //!
 //! `cargo run --release --example figure_kh_volume [-- NX]` (default 128).
 
+use flipmhd::cycle::Simulation;
 use flipmhd::output::atomic::write_atomic;
 use flipmhd::output::plot::field_panels_png;
 use flipmhd::scenario::Scenario;
-use flipmhd::step::Simulation;
 use std::path::Path;
 
 fn density_at_end(n: usize, volume: &str) -> anyhow::Result<(Vec<f64>, f64)> {

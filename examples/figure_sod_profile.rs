@@ -5,12 +5,12 @@
 //!
 //! `cargo run --release --example figure_sod_profile [-- NX]` (default 256).
 
-use flipmhd::exact::riemann::{Primitive, RiemannProblem};
+use flipmhd::cycle::Simulation;
 use flipmhd::grid::Stagger;
 use flipmhd::output::atomic::write_atomic;
 use flipmhd::output::plot::{line_png, Series, SeriesStyle};
+use flipmhd::plugins::problem::exact::riemann::{Primitive, RiemannProblem};
 use flipmhd::scenario::Scenario;
-use flipmhd::step::Simulation;
 use std::path::Path;
 
 fn profile(n: usize, volume: &str, pressure: &str) -> anyhow::Result<(Vec<f64>, Vec<f64>)> {

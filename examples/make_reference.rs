@@ -9,11 +9,11 @@
 //! - `tests/reference/brio_wu.json`: `-- scenarios/brio_wu.json tests/reference/brio_wu.json 512 1 --set grid.nx=2048`
 
 use anyhow::{bail, Context};
+use flipmhd::cycle::Simulation;
 use flipmhd::grid::Stagger;
 use flipmhd::output::atomic::write_atomic;
 use flipmhd::plugins::problem::reference::{block_average, Reference};
 use flipmhd::scenario::Scenario;
-use flipmhd::step::Simulation;
 use std::path::Path;
 
 fn main() -> anyhow::Result<()> {

@@ -28,9 +28,9 @@
 //! problem's observation) are timed here separately. Prints a Markdown
 //! table.
 
+use flipmhd::cycle::{PhaseTimes, Simulation};
 use flipmhd::diagnostics::{grid_minima, totals};
 use flipmhd::scenario::Scenario;
-use flipmhd::step::{PhaseTimes, Simulation};
 use std::path::Path;
 use std::rc::Rc;
 use std::time::Instant;

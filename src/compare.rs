@@ -126,7 +126,7 @@ pub fn compare(
         let loaded = Scenario::load(scenario, &sets)?;
         // Build every plugin too (as `flipmhd check` does), so a bad
         // combination is refused before any run starts.
-        crate::step::Simulation::new(&loaded.scenario)
+        crate::cycle::Simulation::new(&loaded.scenario)
             .map_err(|e| anyhow::anyhow!("variant {}: {e}", label.join(", ")))?;
         plans.push((label.join(", "), loaded));
     }

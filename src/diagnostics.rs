@@ -1,7 +1,7 @@
 //! Conserved totals and health of a simulation.
 
+use crate::cycle::Simulation;
 use crate::grid::Stagger;
-use crate::step::Simulation;
 use serde::Serialize;
 
 /// Totals over the particles (plus what left through outflow boundaries).

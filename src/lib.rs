@@ -3,18 +3,20 @@
 //!
 //! Particles carry the fluid; a fixed staggered grid computes the forces.
 //! Every numerical choice (interpolation kernel, grid solver, volume update,
-//! magnetic strategy, problem) is a plugin family in [`plugin`], with
-//! implementations in [`plugins`], assembled from a JSON [`scenario`].
-//! [`step::Simulation`] runs the cycle; [`run`] drives a whole run and
-//! writes its outputs.
+//! magnetic strategy, Poisson solver, problem) is a plugin family whose
+//! traits and implementations live together in [`plugins`], registered in
+//! [`plugin`] and assembled from a JSON [`scenario`].
+//! [`cycle::Simulation`] runs the cycle; [`run`] drives a whole run and
+//! writes its outputs. `docs/architecture.md` maps the modules.
 #![warn(missing_docs)]
 
+pub mod buffers;
 pub mod build;
 pub mod checkpoint;
 pub mod compare;
+pub mod cycle;
 pub mod diagnostics;
 pub mod error;
-pub mod exact;
 pub mod grid;
 pub mod mhd;
 pub mod output;
@@ -23,12 +25,11 @@ pub mod plugin;
 pub mod run;
 pub mod scenario;
 pub mod state;
-pub mod step;
 pub mod study;
 pub mod transfer;
 
-/// The plugin implementations (compiled into the crate, so every
-/// registration is always linked).
+/// The plugin families: each family's traits beside its implementations
+/// (compiled into the crate, so every registration is always linked).
 #[path = "../plugins/mod.rs"]
 pub mod plugins;
 

@@ -337,7 +337,7 @@ tables in {}",
         }
         Command::Check { scenario, set } => {
             let loaded = Scenario::load(&scenario, &set)?;
-            let sim = flipmhd::step::Simulation::new(&loaded.scenario)?;
+            let sim = flipmhd::cycle::Simulation::new(&loaded.scenario)?;
             out!(
                 "{}: valid ({} × {} cells, {} particles)",
                 loaded.scenario.name,

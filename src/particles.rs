@@ -9,7 +9,10 @@
 use rayon::prelude::*;
 
 pub mod column_buf;
+pub mod seeding;
+pub mod sort;
 pub use column_buf::ColumnBuf;
+pub use sort::SortWorkspace;
 
 /// Handle to a plugin-owned column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

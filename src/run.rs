@@ -3,6 +3,7 @@
 //! written atomically.
 
 use crate::checkpoint::{self, Checkpoint, CheckpointError, Interval, StateError, StateSection};
+use crate::cycle::{PhaseTimes, Simulation};
 use crate::diagnostics::{conservation, grid_minima, totals, Conservation, GridMinima, Totals};
 use crate::error::{OutputError, ScenarioError, SimulationError};
 use crate::grid::Stagger;
@@ -11,7 +12,6 @@ use crate::output::plot::{field_png, FieldPicture};
 use crate::output::vtk::{image_data, poly_points, FieldData, NamedField, PvdCollection};
 use crate::scenario::{LoadedScenario, Scenario};
 use crate::state::FloorCounts;
-use crate::step::{PhaseTimes, Simulation};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::IsTerminal;

@@ -6,7 +6,11 @@
 
 use crate::error::ScenarioError;
 use crate::grid::{Axis, Boundary, Grid};
-use crate::plugin::{GridSolver, Kernel, MagneticStrategy, Problem, VolumeUpdate};
+use crate::plugins::grid_solver::GridSolver;
+use crate::plugins::kernel::Kernel;
+use crate::plugins::magnetic::MagneticStrategy;
+use crate::plugins::problem::Problem;
+use crate::plugins::volume::VolumeUpdate;
 use crate::state::Floors;
 use serde::{Deserialize, Serialize};
 use std::path::Path;

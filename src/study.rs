@@ -666,7 +666,7 @@ impl StudySpec {
                     }
                     let what = || format!("case `{case}`, variant `{}`, rung {rung:?}", v.name);
                     let loaded = Scenario::load(&path, &sets).with_context(what)?;
-                    let sim = crate::step::Simulation::new(&loaded.scenario)
+                    let sim = crate::cycle::Simulation::new(&loaded.scenario)
                         .map_err(|e| anyhow!("{}: {e}", what()))?;
                     let (nx, ny) = (loaded.scenario.grid.nx, loaded.scenario.grid.ny);
                     let particles = sim.particles.len();

@@ -13,7 +13,7 @@
 //! then.
 
 mod common;
-use flipmhd::step::Simulation;
+use flipmhd::cycle::Simulation;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 

@@ -1,7 +1,7 @@
 //! The same scenario on 1 and on 2 threads gives bit-identical particles and summary errors.
 
 mod common;
-use flipmhd::step::Simulation;
+use flipmhd::cycle::Simulation;
 
 fn evolve(threads: usize) -> Vec<Vec<u64>> {
     // 64² cells × 9 particles = 36 864 particles: several deposit chunks.

@@ -11,8 +11,8 @@
 mod common;
 use common::{flipmhd, repo};
 
+use flipmhd::cycle::Simulation;
 use flipmhd::scenario::Scenario;
-use flipmhd::step::Simulation;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 use serde_json::{json, Value};

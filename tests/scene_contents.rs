@@ -2,7 +2,7 @@
 //! storage; no volume update, no particle volume or J.
 
 mod common;
-use flipmhd::step::Simulation;
+use flipmhd::cycle::Simulation;
 
 fn build(overrides: &[&str]) -> Simulation {
     let loaded = common::load("sod.json", overrides);

@@ -3,9 +3,9 @@
 //! that names it, with no edit to `src/` or `plugins/`.
 
 use flipmhd::error::ScenarioError;
-use flipmhd::plugin::{
-    BuildContext, Family, FluidState, Kernel, Observation, Problem, ProblemRuntime,
-};
+use flipmhd::plugin::{BuildContext, Family};
+use flipmhd::plugins::kernel::Kernel;
+use flipmhd::plugins::problem::{FluidState, Observation, Problem, ProblemRuntime};
 use flipmhd::register_plugin;
 use flipmhd::scenario::Scenario;
 use flipmhd::transfer::{Spline1D, SplineTransfers, Transfers};

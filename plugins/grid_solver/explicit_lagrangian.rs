@@ -39,7 +39,8 @@
 use crate::checkpoint::{StateError, StateSection};
 use crate::error::ScenarioError;
 use crate::grid::{Grid, Stagger};
-use crate::plugin::{BuildContext, GridSolver, GridSolverRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::grid_solver::{GridSolver, GridSolverRuntime};
 use crate::register_plugin;
 use crate::state::GridState;
 use rayon::prelude::*;

@@ -2,7 +2,7 @@
 //! choice), 2 (quadratic) and 3 (cubic) as tensor-product kernels.
 
 use crate::error::ScenarioError;
-use crate::plugin::Kernel;
+use crate::plugins::kernel::Kernel;
 use crate::register_plugin;
 use crate::transfer::{floor_split, KernelLanes, Spline1D, SplineTransfers, Transfers};
 use serde::{Deserialize, Serialize};

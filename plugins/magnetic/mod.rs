@@ -16,6 +16,7 @@
 //! and only `Ā_z` is put on the fixed nodes, `B̄` being added to its curl (in
 //! a periodic box the mean field is then exactly conserved).
 
+pub mod field_setup;
 pub mod moments;
 pub mod moving_grid;
 pub mod none;
@@ -26,34 +27,73 @@ pub use moving_grid::MovingGridPotential;
 pub use none::NoField;
 pub use particle_potential::ParticlePotential;
 
-use crate::error::ScenarioError;
+use crate::checkpoint::{StateError, StateSection};
+use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Grid;
-use crate::plugin::{InitialField, ProblemRuntime};
+use crate::particles::Particles;
+use crate::plugin::BuildContext;
+use crate::plugins::problem::ProblemRuntime;
 use crate::state::GridState;
+use crate::transfer::Transfers;
+use std::collections::BTreeMap;
+use std::fmt::Debug;
 
-/// Writes `B = curl Ā + B̄` and the potential itself into the grid state.
-pub(crate) fn publish_potential(grid: &Grid, abar: &[f64], mean: [f64; 2], state: &mut GridState) {
-    let b = state
-        .magnetic
-        .as_mut()
-        .expect("a magnetic scene allocates the field");
-    crate::mhd::curl(grid, abar, mean, b);
-    match state.vector_potential.as_mut() {
-        Some(a) => a.copy_from_slice(abar),
-        None => state.vector_potential = Some(abar.to_vec()),
-    }
+/// How the magnetic field is represented and kept solenoidal (steps 2 and 6).
+#[typetag::serde(tag = "type")]
+pub trait MagneticStrategy: Send + Sync + Debug {
+    /// Builds the runtime, or `None` for a field-free scene (then nothing
+    /// magnetic is stored or computed). The initial field comes from the
+    /// problem ([`ProblemRuntime::magnetic`]); `initial_volume[p]` is `V_p^0`
+    /// (so `m_p / V_p^0` is a particle's initial density).
+    fn build(
+        &self,
+        ctx: &BuildContext,
+        problem: &dyn ProblemRuntime,
+        particles: &mut Particles,
+        initial_volume: &[f64],
+    ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError>;
 }
 
-/// The problem's initial field, or an error naming the fix.
-pub(crate) fn initial_field<'a>(
-    problem: &'a dyn ProblemRuntime,
-    strategy: &str,
-) -> Result<&'a dyn InitialField, ScenarioError> {
-    problem.magnetic().ok_or_else(|| {
-        ScenarioError::invalid(
-            "magnetic",
-            format!("is \"{strategy}\", but the problem has no magnetic field"),
-            "remove the magnetic object (a hydrodynamic scene needs none), choose a magnetic problem, or give the problem a field (e.g. kelvin_helmholtz's b_x)",
-        )
-    })
+/// Inputs of the magnetic steps.
+pub struct MagneticContext<'a> {
+    /// Grid geometry.
+    pub grid: &'a Grid,
+    /// Kernel transfers.
+    pub transfers: &'a dyn Transfers,
+    /// Time step (zero in the projection step).
+    pub dt: f64,
+    /// Time at the start of the step.
+    pub time: f64,
+}
+
+/// A built magnetic strategy.
+pub trait MagneticRuntime: Send + Sync + Debug {
+    /// Step 2: writes the cell-centred field into `state.magnetic`.
+    fn project(
+        &mut self,
+        ctx: &MagneticContext,
+        particles: &Particles,
+        state: &mut GridState,
+    ) -> Result<(), SimulationError>;
+    /// Step 6: advances the strategy's own representation with the flow
+    /// (`state.node_ul/vl` hold the Lagrangian velocity the push will use).
+    fn advance(
+        &mut self,
+        ctx: &MagneticContext,
+        particles: &mut Particles,
+        state: &GridState,
+    ) -> Result<(), SimulationError>;
+    /// Counters the run reports under `magnetic` in `summary.json` (remaps of
+    /// a moving grid, Poisson iterations, ...).
+    fn counters(&self) -> BTreeMap<String, f64> {
+        BTreeMap::new()
+    }
+    /// Saves the strategy's state beyond its particle columns (markers, a
+    /// Poisson warm start, counters); see [`GridSolverRuntime::save_state`].
+    /// The default saves nothing.
+    fn save_state(&self, _out: &mut StateSection) {}
+    /// Restores what [`save_state`](Self::save_state) saved.
+    fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {
+        Ok(())
+    }
 }

@@ -18,10 +18,11 @@ use crate::error::{ScenarioError, SimulationError};
 use crate::grid::{Grid, Stagger};
 use crate::mhd::{cell_gradient, node_divergence};
 use crate::particles::{Column, Particles};
-use crate::plugin::{
-    BuildContext, MagneticContext, MagneticRuntime, MagneticStrategy, PoissonRuntime,
-    PoissonSolver, ProblemRuntime,
-};
+use crate::plugin::BuildContext;
+use crate::plugins::magnetic::field_setup;
+use crate::plugins::magnetic::{MagneticContext, MagneticRuntime, MagneticStrategy};
+use crate::plugins::poisson::{PoissonRuntime, PoissonSolver};
+use crate::plugins::problem::ProblemRuntime;
 use crate::register_plugin;
 use crate::state::GridState;
 use crate::transfer::{DepositWorkspace, Source};
@@ -107,7 +108,7 @@ fn build(
     solver: Option<Box<dyn PoissonRuntime>>,
     name: &str,
 ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError> {
-    let field = super::initial_field(problem, name)?;
+    let field = field_setup::initial_field(problem, name)?;
     let cx = particles.add_column("b_x", 0.0);
     let cy = particles.add_column("b_y", 0.0);
     let n = particles.len();

@@ -28,9 +28,10 @@ use crate::checkpoint::{StateError, StateSection};
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::{Axis, Grid, Stagger};
 use crate::particles::Particles;
-use crate::plugin::{
-    BuildContext, MagneticContext, MagneticRuntime, MagneticStrategy, ProblemRuntime,
-};
+use crate::plugin::BuildContext;
+use crate::plugins::magnetic::field_setup;
+use crate::plugins::magnetic::{MagneticContext, MagneticRuntime, MagneticStrategy};
+use crate::plugins::problem::ProblemRuntime;
 use crate::register_plugin;
 use crate::state::GridState;
 use rayon::prelude::*;
@@ -97,7 +98,7 @@ impl MagneticStrategy for MovingGridPotential {
         _particles: &mut Particles,
         _initial_volume: &[f64],
     ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError> {
-        let field = super::initial_field(problem, "vector_potential_moving_grid")?;
+        let field = field_setup::initial_field(problem, "vector_potential_moving_grid")?;
         let r = self.remap;
         if !(r.min_sine.is_finite() && (0.0..1.0).contains(&r.min_sine)) {
             return Err(ScenarioError::invalid(
@@ -729,7 +730,7 @@ impl MagneticRuntime for MovingRuntime {
                 });
             }
         }
-        super::publish_potential(grid, &self.abar, self.mean, state);
+        field_setup::publish_potential(grid, &self.abar, self.mean, state);
         Ok(())
     }
 

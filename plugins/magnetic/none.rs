@@ -3,7 +3,9 @@
 
 use crate::error::ScenarioError;
 use crate::particles::Particles;
-use crate::plugin::{BuildContext, MagneticRuntime, MagneticStrategy, ProblemRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::magnetic::{MagneticRuntime, MagneticStrategy};
+use crate::plugins::problem::ProblemRuntime;
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 

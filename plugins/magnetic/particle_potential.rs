@@ -22,9 +22,10 @@
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Stagger;
 use crate::particles::{Column, Particles};
-use crate::plugin::{
-    BuildContext, MagneticContext, MagneticRuntime, MagneticStrategy, ProblemRuntime,
-};
+use crate::plugin::BuildContext;
+use crate::plugins::magnetic::field_setup;
+use crate::plugins::magnetic::{MagneticContext, MagneticRuntime, MagneticStrategy};
+use crate::plugins::problem::ProblemRuntime;
 use crate::register_plugin;
 use crate::state::GridState;
 use crate::transfer::{DepositWorkspace, Source};
@@ -52,7 +53,7 @@ impl MagneticStrategy for ParticlePotential {
         particles: &mut Particles,
         _initial_volume: &[f64],
     ) -> Result<Option<Box<dyn MagneticRuntime>>, ScenarioError> {
-        let field = super::initial_field(problem, "particle_vector_potential")?;
+        let field = field_setup::initial_field(problem, "particle_vector_potential")?;
         let mean = field.mean_field();
         let col = particles.add_column("a_z", 0.0);
         let (x, y) = (particles.x.clone(), particles.y.clone());
@@ -167,7 +168,7 @@ impl MagneticRuntime for ParticleRuntime {
             *a = if m > 0.0 { *a / m } else { 0.0 };
         }
         grid.fill(Stagger::Node, &mut self.abar, None);
-        super::publish_potential(grid, &self.abar, self.mean, state);
+        field_setup::publish_potential(grid, &self.abar, self.mean, state);
         Ok(())
     }
 
@@ -228,7 +229,7 @@ impl MagneticRuntime for ParticleRuntime {
 mod tests {
     use super::*;
     use crate::grid::{Axis, Boundary, Grid};
-    use crate::plugin::Kernel;
+    use crate::plugins::kernel::Kernel;
 
     /// The affine projection reproduces a linear `Ā_z` exactly on the nodes
     /// whatever the particle arrangement (here random, clumped positions);

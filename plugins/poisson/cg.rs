@@ -1,10 +1,10 @@
 //! Conjugate gradients on `−L` (symmetric positive semi-definite): any
 //! boundaries, matrix-free, warm-started from the last solution.
 
-use super::{unknowns, Laplacian};
 use crate::error::ScenarioError;
 use crate::grid::{Grid, Stagger};
-use crate::plugin::{PoissonReport, PoissonRuntime, PoissonSolver};
+use crate::plugins::poisson::laplacian::{unknowns, Laplacian};
+use crate::plugins::poisson::{PoissonReport, PoissonRuntime, PoissonSolver};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 
@@ -43,7 +43,7 @@ fn default_max_iterations() -> usize {
     20_000
 }
 
-pub(crate) fn check_tolerance(tol: f64) -> Result<(), ScenarioError> {
+fn check_tolerance(tol: f64) -> Result<(), ScenarioError> {
     if !(tol.is_finite() && tol > 0.0 && tol < 1.0) {
         return Err(ScenarioError::invalid(
             "magnetic.poisson.tolerance",
@@ -295,8 +295,10 @@ impl PoissonRuntime for CgRuntime {
 mod tests {
     use super::*;
     use crate::grid::Boundary;
-    use crate::plugin::PoissonSolver;
-    use crate::plugins::poisson::tests::{manufactured_error, recovers_discrete_solution, square};
+    use crate::plugins::poisson::laplacian::tests::{
+        manufactured_error, recovers_discrete_solution, square,
+    };
+    use crate::plugins::poisson::PoissonSolver;
 
     fn solver(grid: &Grid, tol: f64) -> Box<dyn PoissonRuntime> {
         solver_with(grid, tol, Preconditioner::Ssor)
@@ -324,12 +326,12 @@ mod tests {
         for b in [Boundary::Periodic, Boundary::Wall] {
             let g = square(48, b);
             let mut f = g.field(Stagger::Node);
-            for &k in &crate::plugins::poisson::unknowns(&g) {
+            for &k in &crate::plugins::poisson::laplacian::unknowns(&g) {
                 f[k] = ((k * 7919 % 211) as f64 * 0.1).sin();
             }
             if b == Boundary::Periodic {
                 // Project out the null space (constant, checkerboard) so f is in the range.
-                let mut lap = crate::plugins::poisson::Laplacian::new(&g);
+                let mut lap = crate::plugins::poisson::laplacian::Laplacian::new(&g);
                 let mut phi0 = f.clone();
                 g.fill(Stagger::Node, &mut phi0, None);
                 lap.apply(&g, &phi0, &mut f);

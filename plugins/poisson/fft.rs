@@ -6,7 +6,8 @@
 
 use crate::error::ScenarioError;
 use crate::grid::{Grid, Stagger};
-use crate::plugin::{PoissonReport, PoissonRuntime, PoissonSolver};
+use crate::plugins::poisson::laplacian::Laplacian;
+use crate::plugins::poisson::{PoissonReport, PoissonRuntime, PoissonSolver};
 use crate::register_plugin;
 use rustfft::num_complex::Complex64;
 use rustfft::FftPlanner;
@@ -60,7 +61,7 @@ impl PoissonSolver for Fft {
             symbol,
             buf: vec![Complex64::default(); nx * ny],
             col: vec![Complex64::default(); ny],
-            lap: super::Laplacian::new(grid),
+            lap: Laplacian::new(grid),
             check: grid.field(Stagger::Node),
         }))
     }
@@ -85,7 +86,7 @@ struct FftRuntime {
     symbol: Vec<f64>,
     buf: Vec<Complex64>,
     col: Vec<Complex64>,
-    lap: super::Laplacian,
+    lap: Laplacian,
     check: Vec<f64>,
 }
 
@@ -178,7 +179,9 @@ impl PoissonRuntime for FftRuntime {
 mod tests {
     use super::*;
     use crate::grid::Boundary;
-    use crate::plugins::poisson::tests::{manufactured_error, recovers_discrete_solution, square};
+    use crate::plugins::poisson::laplacian::tests::{
+        manufactured_error, recovers_discrete_solution, square,
+    };
 
     #[test]
     fn recovers_the_discrete_solution_to_round_off() {
@@ -215,7 +218,7 @@ mod tests {
 mod divergence_tests {
     use super::*;
     use crate::grid::Boundary;
-    use crate::plugins::poisson::tests::square;
+    use crate::plugins::poisson::laplacian::tests::square;
 
     /// The right side of a projection, `G·B` of an arbitrary cell field, lies
     /// in the range of `L`: the solve reaches round-off.

@@ -10,13 +10,14 @@
 //! times; that difference is part of what is reported.
 
 use crate::error::ScenarioError;
-use crate::exact::sedov::shock_radius;
-use crate::plugin::{BuildContext, FluidState, Observation, Problem, ProblemRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::problem::exact::sedov::shock_radius;
+use crate::plugins::problem::{FluidState, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use super::for_each_cell;
+use crate::plugins::problem::measures::for_each_cell;
 
 /// `{"type": "blast", "rho": 1, "p_ambient": 0.1, "energy": 1, "radius": 0.05, "centre": [0, 0]}`.
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -7,13 +7,14 @@
 
 use crate::error::ScenarioError;
 use crate::grid::Boundary;
-use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::problem::{FluidState, InitialField, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use super::reference::Reference;
-use super::require_positive;
+use crate::plugins::problem::measures::require_positive;
 
 /// One side: `[ρ, p, B_y]`.
 type Side = [f64; 3];

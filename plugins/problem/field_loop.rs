@@ -14,12 +14,15 @@ use crate::checkpoint::{StateError, StateSection};
 use crate::error::ScenarioError;
 use crate::grid::Stagger;
 use crate::mhd::magnetic_energy;
-use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::problem::{FluidState, InitialField, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use super::{field_l1, for_each_cell, require_periodic, require_positive};
+use crate::plugins::problem::measures::{
+    field_l1, for_each_cell, require_periodic, require_positive,
+};
 
 /// `{"type": "field_loop", "amplitude": 1e-3, "radius": 0.3, "velocity": [2, 1]}`.
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -16,9 +16,10 @@
 use crate::checkpoint::{StateError, StateSection};
 use crate::diagnostics::{sin_cos_block, sum_in_chunks};
 use crate::error::ScenarioError;
-use crate::exact::vortex_sheet::VortexSheet;
-use crate::plugin::{
-    BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
+use crate::plugin::BuildContext;
+use crate::plugins::problem::exact::vortex_sheet::VortexSheet;
+use crate::plugins::problem::{
+    FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
 };
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};

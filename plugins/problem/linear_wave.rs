@@ -17,13 +17,14 @@
 
 use crate::error::ScenarioError;
 use crate::grid::Stagger;
-use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::problem::{FluidState, InitialField, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
-use super::{for_each_cell, require_periodic, require_positive};
+use crate::plugins::problem::measures::{for_each_cell, require_periodic, require_positive};
 
 /// Which wave.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -4,14 +4,15 @@
 //! run's health and conservation are its measure.
 
 use crate::error::ScenarioError;
-use crate::plugin::{
-    BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
+use crate::plugin::BuildContext;
+use crate::plugins::problem::{
+    FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
 };
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use super::require_positive;
+use crate::plugins::problem::measures::require_positive;
 
 /// `{"type": "mhd_blast", "p_in": 10, "p_out": 0.1, "radius": 0.1, "b0": 1, "angle_deg": 45}`.
 #[derive(Debug, Clone, Serialize, Deserialize)]

@@ -3,9 +3,11 @@
 
 pub mod blast;
 pub mod brio_wu;
+pub mod exact;
 pub mod field_loop;
 pub mod kelvin_helmholtz;
 pub mod linear_wave;
+pub mod measures;
 pub mod mhd_blast;
 pub mod orszag_tang;
 pub mod reference;
@@ -24,70 +26,109 @@ pub use rotor::Rotor;
 pub use shock_tube::ShockTube;
 pub use uniform_drift::UniformDrift;
 
-use crate::grid::{Grid, Stagger};
+use crate::checkpoint::{StateError, StateSection};
+use crate::error::ScenarioError;
+use crate::grid::Grid;
+use crate::particles::Particles;
+use crate::plugin::BuildContext;
 use crate::state::GridState;
+use std::collections::BTreeMap;
+use std::fmt::Debug;
 
-/// Calls `f(x, y, k)` for every canonical cell: centre and storage index.
-pub(crate) fn for_each_cell(grid: &Grid, mut f: impl FnMut(f64, f64, usize)) {
-    for j in grid.y.canonical(Stagger::Cell) {
-        let y = grid.y.position(j, Stagger::Cell);
-        for i in grid.x.canonical(Stagger::Cell) {
-            f(
-                grid.x.position(i, Stagger::Cell),
-                y,
-                grid.index(Stagger::Cell, i, j),
-            );
-        }
+/// Primitive fluid state at a point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FluidState {
+    /// Density (zero: vacuum, no particle is placed).
+    pub rho: f64,
+    /// Velocity x.
+    pub u: f64,
+    /// Velocity y.
+    pub v: f64,
+    /// Pressure.
+    pub p: f64,
+}
+
+/// What a problem sees when it observes the run or measures its errors.
+pub struct Observation<'a> {
+    /// Simulated time.
+    pub time: f64,
+    /// Completed steps.
+    pub step: u64,
+    /// Grid geometry.
+    pub grid: &'a Grid,
+    /// Grid state projected from the particles.
+    pub state: &'a GridState,
+    /// The particles.
+    pub particles: &'a Particles,
+    /// Adiabatic index.
+    pub gamma: f64,
+}
+
+/// Initial conditions of a test or scene, and its exact or reference solution.
+#[typetag::serde(tag = "type")]
+pub trait Problem: Send + Sync + Debug {
+    /// Checks the problem against the scenario (domain, boundaries, γ) and builds it.
+    fn build(&self, ctx: &BuildContext) -> Result<Box<dyn ProblemRuntime>, ScenarioError>;
+}
+
+/// A built problem.
+pub trait ProblemRuntime: Send + Sync + Debug {
+    /// Initial state at `(x, y)`.
+    fn initial_state(&self, x: f64, y: f64) -> FluidState;
+    /// Called once before the first step and after every step (for time
+    /// series such as a growth rate). The particles and time are current;
+    /// `obs.state` is the grid projection the step started from (a fresh one
+    /// costs a deposit: project it yourself from the particles if you need it).
+    fn observe(&mut self, _obs: &Observation) {}
+    /// The problem's own error measures at the end of the run, against its
+    /// exact or reference solution (empty when it has none).
+    fn errors(&self, obs: &Observation) -> BTreeMap<String, f64>;
+    /// The measure of [`errors`](Self::errors) that best says how far the run
+    /// is from the solution: what a study plots and fits when the study does
+    /// not name one (`None`: the problem has no such measure).
+    fn primary_error(&self) -> Option<&'static str> {
+        None
     }
-}
-
-/// Mean of `|ρ_c − exact(cell)|` over the canonical cells.
-pub(crate) fn density_l1(grid: &Grid, state: &GridState, exact: impl Fn(f64, f64) -> f64) -> f64 {
-    let mut sum = 0.0;
-    for_each_cell(grid, |x, y, k| sum += (state.rho[k] - exact(x, y)).abs());
-    sum / grid.cells() as f64
-}
-
-/// Checks that every named value is finite and positive.
-pub(crate) fn require_positive(values: &[(&str, f64)]) -> Result<(), crate::error::ScenarioError> {
-    for &(f, v) in values {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(crate::error::ScenarioError::invalid(
-                f,
-                format!("is {v}: must be positive"),
-                "use a positive value",
-            ));
-        }
+    /// The initial magnetic field, for magnetic problems (`None`: a
+    /// hydrodynamic problem, which needs no magnetic strategy).
+    fn magnetic(&self) -> Option<&dyn InitialField> {
+        None
     }
-    Ok(())
-}
-
-/// Checks that both axes are periodic.
-pub(crate) fn require_periodic(grid: &Grid, why: &str) -> Result<(), crate::error::ScenarioError> {
-    if grid.x.periodic() && grid.y.periodic() {
+    /// Saves what [`observe`](Self::observe) has gathered (a time series, a
+    /// peak); see [`GridSolverRuntime::save_state`]. The default saves
+    /// nothing.
+    fn save_state(&self, _out: &mut StateSection) {}
+    /// Restores what [`save_state`](Self::save_state) saved.
+    fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {
         Ok(())
-    } else {
-        Err(crate::error::ScenarioError::invalid(
-            "boundaries",
-            format!("are not periodic on every side; {why}"),
-            "use periodic boundaries on all four sides",
-        ))
     }
 }
 
-/// Mean over canonical cells of `|B − exact(cell)|`, both components summed.
-pub(crate) fn field_l1(
-    grid: &Grid,
-    state: &GridState,
-    exact: impl Fn(f64, f64) -> [f64; 2],
-) -> f64 {
-    let Some(b) = &state.magnetic else {
-        return f64::NAN;
-    };
-    let mut sum = 0.0;
-    for_each_cell(grid, |x, y, k| {
-        let e = exact(x, y);
-        sum += (b.x[k] - e[0]).abs() + (b.y[k] - e[1]).abs();
-    });
-    sum / grid.cells() as f64
+/// The initial in-plane magnetic field of a problem, in units where the
+/// magnetic pressure is `B²/2`: `A_z = Ā_z(x, y) + B̄_x y − B̄_y x` with a
+/// uniform mean field `B̄` and `Ā_z` periodic along every periodic axis.
+pub trait InitialField: Send + Sync + Debug {
+    /// The uniform part `(B̄_x, B̄_y)`.
+    fn mean_field(&self) -> [f64; 2];
+    /// The periodic part `Ā_z` of the vector potential.
+    fn vector_potential(&self, x: f64, y: f64) -> f64;
+    /// The whole field `B = ∇ × (A_z ẑ)` (mean included), exactly.
+    fn field(&self, x: f64, y: f64) -> [f64; 2];
+}
+
+/// A uniform field `B = B̄` (`Ā_z = 0`), for problems whose only field is
+/// the mean one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UniformField(pub [f64; 2]);
+
+impl InitialField for UniformField {
+    fn mean_field(&self) -> [f64; 2] {
+        self.0
+    }
+    fn vector_potential(&self, _x: f64, _y: f64) -> f64 {
+        0.0
+    }
+    fn field(&self, _x: f64, _y: f64) -> [f64; 2] {
+        self.0
+    }
 }

@@ -5,14 +5,15 @@
 //! run ends at the reference's time.
 
 use crate::error::ScenarioError;
-use crate::plugin::{BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::problem::{FluidState, InitialField, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
 use super::reference::Reference;
-use super::require_periodic;
+use crate::plugins::problem::measures::require_periodic;
 
 /// `{"type": "orszag_tang"}` on the unit box (γ = 5/3).
 #[derive(Debug, Clone, Serialize, Deserialize)]

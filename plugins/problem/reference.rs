@@ -5,7 +5,7 @@
 //! `cargo run --release --example make_reference -- …` remakes it.
 
 use crate::grid::Stagger;
-use crate::plugin::Observation;
+use crate::plugins::problem::Observation;
 use serde::{Deserialize, Serialize};
 
 /// A block-averaged density field at one time.

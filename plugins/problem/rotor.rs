@@ -4,14 +4,15 @@
 //! so no error measure beyond the run's health and conservation.
 
 use crate::error::ScenarioError;
-use crate::plugin::{
-    BuildContext, FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
+use crate::plugin::BuildContext;
+use crate::plugins::problem::{
+    FluidState, InitialField, Observation, Problem, ProblemRuntime, UniformField,
 };
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use super::require_positive;
+use crate::plugins::problem::measures::require_positive;
 
 /// `{"type": "rotor", "b_x": 1.4105, "omega": 20, "rho_disc": 10, "pressure": 1}`.
 #[derive(Debug, Clone, Serialize, Deserialize)]

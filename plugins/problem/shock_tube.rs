@@ -1,11 +1,12 @@
 //! Riemann problems in x (Sod, Einfeldt 1-2-0-3, …): two uniform states
 //! separated at `x0`, uniform in y, compared with the exact Riemann solution.
 
-use super::density_l1;
 use crate::error::ScenarioError;
-use crate::exact::riemann::{Primitive, RiemannProblem};
 use crate::grid::Boundary;
-use crate::plugin::{BuildContext, FluidState, Observation, Problem, ProblemRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::problem::exact::riemann::{Primitive, RiemannProblem};
+use crate::plugins::problem::measures::density_l1;
+use crate::plugins::problem::{FluidState, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

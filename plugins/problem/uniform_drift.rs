@@ -12,12 +12,13 @@
 
 use crate::checkpoint::{StateError, StateSection};
 use crate::error::ScenarioError;
-use crate::plugin::{BuildContext, FluidState, Observation, Problem, ProblemRuntime};
+use crate::plugin::BuildContext;
+use crate::plugins::problem::{FluidState, Observation, Problem, ProblemRuntime};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use super::for_each_cell;
+use crate::plugins::problem::measures::for_each_cell;
 
 /// `{"type": "uniform_drift", "rho": 1, "p": 1, "mach": 0.5}`.
 #[derive(Debug, Clone, Serialize, Deserialize)]

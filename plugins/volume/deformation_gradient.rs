@@ -16,7 +16,7 @@
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Stagger;
 use crate::particles::{Column, Particles};
-use crate::plugin::{VolumeContext, VolumePieces, VolumeRuntime, VolumeUpdate};
+use crate::plugins::volume::{VolumeContext, VolumePieces, VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
 use nalgebra::Matrix2;
 use rayon::prelude::*;
@@ -34,7 +34,7 @@ pub struct DeformationGradient {
 
 /// The grid velocity of the volume update's gradient (defined with the
 /// plugin traits, since the cycle computes the gradient for the update).
-pub use crate::plugin::GradientVelocity;
+pub use crate::plugins::volume::GradientVelocity;
 
 #[typetag::serde(name = "deformation_gradient")]
 impl VolumeUpdate for DeformationGradient {
@@ -143,7 +143,7 @@ impl VolumeRuntime for DeformationRuntime {
         let n = jxx.len();
         let mut columns: [&mut [f64]; 7] = [jxx, jxy, jyx, jyy, jdet, vol, v0];
         let mut pieces = Vec::new();
-        let stride = crate::transfer::chunked(&mut columns, n, C, &mut pieces);
+        let stride = crate::buffers::chunked(&mut columns, n, C, &mut pieces);
         let bad = pieces
             .par_chunks_mut(stride)
             .enumerate()
@@ -252,7 +252,8 @@ fn update_one(
 mod tests {
     use super::*;
     use crate::grid::{Axis, Boundary, Grid};
-    use crate::plugin::{Kernel, VolumeContext};
+    use crate::plugins::kernel::Kernel;
+    use crate::plugins::volume::VolumeContext;
     use crate::state::GridState;
 
     /// Under a uniform velocity gradient the grid velocity is linear, the

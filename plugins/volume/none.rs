@@ -2,7 +2,7 @@
 
 use crate::error::ScenarioError;
 use crate::particles::Particles;
-use crate::plugin::{VolumeRuntime, VolumeUpdate};
+use crate::plugins::volume::{VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 

@@ -8,7 +8,7 @@
 
 use crate::error::{ScenarioError, SimulationError};
 use crate::particles::{Column, Particles};
-use crate::plugin::{VolumeContext, VolumeRuntime, VolumeUpdate};
+use crate::plugins::volume::{VolumeContext, VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

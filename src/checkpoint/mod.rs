@@ -18,6 +18,8 @@
 //! atomically (temporary file, fsync, rename): a run killed while writing
 //! leaves the previous checkpoint intact.
 
+mod simulation;
+
 use crate::output::atomic::write_atomic;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

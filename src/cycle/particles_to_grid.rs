@@ -1,0 +1,65 @@
+//! Particles → grid: mass and momentum to the nodes; mass, internal energy
+//! and (with a volume update) volume to the cells; then the primitive
+//! fields.
+
+use super::Simulation;
+use crate::grid::Stagger;
+use crate::state::derive_primitives;
+use crate::transfer::Source;
+
+impl Simulation {
+    /// Deposits the particles, folds the ghost layers and derives the
+    /// primitives.
+    pub(super) fn particles_to_grid(&mut self) {
+        let p = &self.particles;
+        let s = &mut self.state;
+        let pos = (p.x.as_slice(), p.y.as_slice());
+        self.transfers.deposit(
+            &self.grid,
+            Stagger::Node,
+            pos,
+            &[
+                Source::plain(&p.m),
+                Source::scaled(&p.u, &p.m),
+                Source::scaled(&p.v, &p.m),
+            ],
+            &mut [&mut s.node_mass, &mut s.node_u, &mut s.node_v],
+            &mut self.deposit_ws,
+        );
+        // Cells: mass and internal energy, and the particle volume when a
+        // volume update keeps one.
+        let (volume, nc) = match (self.volume.as_ref(), s.cell_volume.as_mut()) {
+            (Some(v), Some(cv)) => (Some((p.column(v.volume_column()), cv)), 3),
+            _ => (None, 2),
+        };
+        let (volume_source, volume_out) = volume.unzip();
+        let sources = [
+            Source::plain(&p.m),
+            Source::scaled(&p.e, &p.m),
+            Source::plain(volume_source.unwrap_or_default()),
+        ];
+        let mut outs: [&mut [f64]; 3] = [
+            &mut s.cell_mass,
+            &mut s.cell_energy,
+            volume_out.map_or(&mut [], |v| &mut v[..]),
+        ];
+        self.transfers.deposit(
+            &self.grid,
+            Stagger::Cell,
+            pos,
+            &sources[..nc],
+            &mut outs[..nc],
+            &mut self.deposit_ws,
+        );
+        let g = &self.grid;
+        g.fold(Stagger::Node, &mut s.node_mass, None);
+        g.fold(Stagger::Node, &mut s.node_u, Some(0));
+        g.fold(Stagger::Node, &mut s.node_v, Some(1));
+        g.fold(Stagger::Cell, &mut s.cell_mass, None);
+        g.fold(Stagger::Cell, &mut s.cell_energy, None);
+        if let Some(cv) = s.cell_volume.as_mut() {
+            g.fold(Stagger::Cell, cv, None);
+        }
+        derive_primitives(g, s, self.gamma);
+    }
+}
