@@ -124,8 +124,7 @@ pub fn floor_split(x: f64) -> (isize, f64) {
 
 /// Values that stencil code gets wrong first (zeros of both signs,
 /// infinities, NaN, far outside any grid), for the tests of kernels.
-#[cfg(test)]
-pub(crate) fn awkward_values() -> Vec<f64> {
+pub fn awkward_values() -> Vec<f64> {
     let mut xs = vec![0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::NAN];
     xs.extend([1e300, -1e300, 4.0e15, -4.0e15, 1e9, -1e9]);
     xs

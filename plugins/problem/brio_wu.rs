@@ -13,8 +13,8 @@ use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use super::reference::Reference;
 use crate::plugins::problem::measures::require_positive;
+use crate::plugins::problem::reference::Reference;
 
 /// One side: `[ρ, p, B_y]`.
 type Side = [f64; 3];
@@ -155,6 +155,6 @@ impl ProblemRuntime for BrioWuRuntime {
     }
 
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
-        super::reference::density_errors(self.reference.as_ref(), obs)
+        crate::plugins::problem::reference::density_errors(self.reference.as_ref(), obs)
     }
 }

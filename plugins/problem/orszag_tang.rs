@@ -1,7 +1,7 @@
 //! Orszag–Tang vortex: a periodic box of supersonic vortices and a
 //! field of two scales, turning into interacting MHD shocks. No closed-form
 //! solution: the error `density_l1` is measured against a converged run of
-//! ours stored under `tests/reference/` (see [`super::reference`]), when the
+//! ours stored under `tests/reference/` (see [`crate::plugins::problem::reference`]), when the
 //! run ends at the reference's time.
 
 use crate::error::ScenarioError;
@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
-use super::reference::Reference;
 use crate::plugins::problem::measures::require_periodic;
+use crate::plugins::problem::reference::Reference;
 
 /// `{"type": "orszag_tang"}` on the unit box (γ = 5/3).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -92,6 +92,6 @@ impl ProblemRuntime for OtRuntime {
     }
 
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
-        super::reference::density_errors(self.reference.as_ref(), obs)
+        crate::plugins::problem::reference::density_errors(self.reference.as_ref(), obs)
     }
 }
