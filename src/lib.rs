@@ -11,6 +11,7 @@
 
 pub mod build;
 pub mod checkpoint;
+pub mod cli;
 pub mod compare;
 pub mod diagnostics;
 pub mod error;
