@@ -13,6 +13,7 @@
 pub mod buffers;
 pub mod build;
 pub mod checkpoint;
+pub mod cli;
 pub mod compare;
 pub mod cycle;
 pub mod diagnostics;
