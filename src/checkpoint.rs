@@ -482,7 +482,7 @@ impl Checkpoint {
         out.extend_from_slice(MAGIC);
         put_bytes(&mut out, &header);
         put_bytes(&mut out, &payload);
-        let sum = crate::build::fnv1a(&out);
+        let sum = crate::provenance::fnv1a(&out);
         out.extend_from_slice(&sum.to_le_bytes());
         out
     }
@@ -503,7 +503,7 @@ impl Checkpoint {
         }
         let (body, sum) = bytes.split_at(bytes.len() - 8);
         let stored = u64::from_le_bytes(sum.try_into().expect("8 bytes"));
-        let computed = crate::build::fnv1a(body);
+        let computed = crate::provenance::fnv1a(body);
         if stored != computed {
             return Err(damaged(format!(
                 "its checksum is {stored:016x} but its contents hash to {computed:016x} (changed, or cut short)"
@@ -587,7 +587,7 @@ impl Checkpoint {
                 ),
             });
         }
-        let build = crate::build::build_id();
+        let build = crate::provenance::build_id();
         if h.build != build && !allow_other_build {
             return Err(CheckpointError::Mismatch {
                 path,

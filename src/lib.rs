@@ -9,7 +9,6 @@
 //! writes its outputs.
 #![warn(missing_docs)]
 
-pub mod build;
 pub mod checkpoint;
 pub mod compare;
 pub mod diagnostics;
@@ -20,6 +19,7 @@ pub mod mhd;
 pub mod output;
 pub mod particles;
 pub mod plugin;
+pub mod provenance;
 pub mod run;
 pub mod scenario;
 pub mod state;

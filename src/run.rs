@@ -1137,7 +1137,7 @@ fn write_checkpoint(
         header: checkpoint::Header {
             format: checkpoint::FORMAT,
             flipmhd_version: env!("CARGO_PKG_VERSION").into(),
-            build: crate::build::build_id(),
+            build: crate::provenance::build_id(),
             scenario_name: scn.name.clone(),
             scenario: loaded.json.clone(),
             overrides: loaded.overrides.clone(),

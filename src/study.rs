@@ -399,7 +399,7 @@ impl Plan {
 #[derive(Debug, Serialize, Deserialize)]
 struct Kept {
     fingerprint: String,
-    /// The executable that made it (see [`crate::build::build_id`]).
+    /// The executable that made it (see [`crate::provenance::build_id`]).
     build: String,
     row: StudyRow,
 }
@@ -682,7 +682,7 @@ impl StudySpec {
                     };
                     let fingerprint = format!(
                         "{:016x}",
-                        crate::build::fnv1a(format!("{version}\n{}", loaded.json).as_bytes())
+                        crate::provenance::fnv1a(format!("{version}\n{}", loaded.json).as_bytes())
                     );
                     plans.push(Plan {
                         place: RowPlace {
@@ -768,7 +768,7 @@ pub fn study(study_path: &Path, opts: &StudyOptions) -> anyhow::Result<StudyOutc
     let (plans, cases) = spec.plans(study_path, &opts.ladder)?;
     crate::run::prepare_output_dir(&opts.out_dir)?;
     // Reuse what an earlier invocation of the same build finished.
-    let build = crate::build::build_id();
+    let build = crate::provenance::build_id();
     let mut rows: Vec<Option<StudyRow>> = plans
         .iter()
         .map(|p| {
