@@ -34,6 +34,7 @@ mod summary;
 pub use error::RunError;
 pub use options::{ResumeOptions, RunOptions};
 pub use output_dir::{check_output_dir, prepare_output_dir};
+pub(crate) use progress::progress_bar;
 pub use resume::resume;
 pub use start::{run, run_to_summary};
 pub use summary::{CheckpointNote, EnergySplit, Health, MagneticSummary, Summary};
