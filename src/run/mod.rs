@@ -2,7 +2,7 @@
 //! file (summary, history, VTK fields and particles, PNG pictures), each
 //! written atomically.
 //!
-//! * `start`: [`run`] from a scenario; `resume`: [`resume`] from a
+//! * `start`: [`run`] from a scenario; `resume`: [`resume`](fn@resume) from a
 //!   checkpoint. Both execute on a worker pool (`pool`).
 //! * `drive`: the time loop, one step and its diagnostics, outputs and
 //!   checkpoint at a time; `finish`: how a run ends (final checkpoint,
