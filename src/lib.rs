@@ -11,7 +11,6 @@
 #![warn(missing_docs)]
 
 pub mod buffers;
-pub mod build;
 pub mod checkpoint;
 pub mod cli;
 pub mod compare;
@@ -23,6 +22,7 @@ pub mod mhd;
 pub mod output;
 pub mod particles;
 pub mod plugin;
+pub mod provenance;
 pub mod run;
 pub mod scenario;
 pub mod state;

@@ -7,7 +7,7 @@
 //! too, against the public API.
 
 pub use flipmhd::{
-    buffers, build, checkpoint, cycle, diagnostics, error, grid, inventory, mhd, output, particles,
+    buffers, checkpoint, cycle, diagnostics, error, grid, inventory, mhd, output, particles,
     plugin, register_plugin, scenario, state, transfer,
 };
 
