@@ -18,14 +18,14 @@
 
 pub mod field_setup;
 pub mod moments;
-pub mod moving_grid;
 pub mod none;
-pub mod particle_potential;
+pub mod particle_vector_potential;
+pub mod vector_potential_moving_grid;
 
 pub use moments::{ProjectionPoisson, Uncleaned};
-pub use moving_grid::MovingGridPotential;
 pub use none::NoField;
-pub use particle_potential::ParticlePotential;
+pub use particle_vector_potential::ParticlePotential;
+pub use vector_potential_moving_grid::MovingGridPotential;
 
 use crate::checkpoint::{StateError, StateSection};
 use crate::error::{ScenarioError, SimulationError};
