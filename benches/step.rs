@@ -6,6 +6,10 @@
 //! cell (time per particle-step should not grow with the problem). Run with
 //! `cargo bench --bench step` (`-- scaling` for that group alone).
 
+// A bench has no public interface; `criterion_group!` writes a public
+// function without a doc.
+#![allow(missing_docs)]
+
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use flipmhd::scenario::Scenario;
 use flipmhd::step::Simulation;

@@ -2,6 +2,10 @@
 //! gather (values and gradients), per kernel order, 256² cells × 4 particles
 //! per cell on a jittered lattice. Run with `cargo bench --bench transfers`.
 
+// A bench has no public interface; `criterion_group!` writes a public
+// function without a doc.
+#![allow(missing_docs)]
+
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use flipmhd::grid::{Axis, Boundary, Grid, Stagger};
 use flipmhd::plugin::Kernel;

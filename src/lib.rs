@@ -9,6 +9,7 @@
 //! writes its outputs.
 #![warn(missing_docs)]
 
+pub mod buffers;
 pub mod build;
 pub mod checkpoint;
 pub mod compare;

@@ -14,6 +14,7 @@
 //! piece of particles, while the piece is in cache; the results are the
 //! same bits as the steps one after the other.
 
+use crate::buffers::{chunked, pieces_of, recycle, with_reusable};
 use crate::checkpoint::{StateError, StateSection};
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::{Boundary, Grid, Stagger};
@@ -24,9 +25,7 @@ use crate::plugin::{
 };
 use crate::scenario::{EnergyShare, Scenario};
 use crate::state::{derive_primitives, FloorCounts, Floors, GridState};
-use crate::transfer::{
-    chunked, pieces_of, recycle, with_reusable, DepositWorkspace, PreparedFields, Source, Transfers,
-};
+use crate::transfer::{DepositWorkspace, PreparedFields, Source, Transfers};
 use rand::{Rng, SeedableRng};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -145,7 +144,7 @@ struct Scratch {
     pieces_sized: Option<(usize, (bool, bool, bool))>,
     /// The grid → particle pass's lists of column pieces, kept empty
     /// between steps so that the pass allocates nothing (see
-    /// [`crate::transfer::recycle`]): the volume update's columns, the
+    /// [`crate::buffers::recycle`]): the volume update's columns, the
     /// pieces, and the volume columns of every piece.
     volume_columns: Vec<&'static mut [f64]>,
     pieces: Vec<Piece<'static>>,

@@ -19,6 +19,7 @@
 //! particles touch, and the buffers are summed into the output in chunk order.
 //! Results are therefore bit-identical for any number of threads.
 
+use crate::buffers::{cache_aligned, chunked, line_offset, recycle, with_reusable};
 use crate::grid::{Grid, Stagger};
 use rayon::prelude::*;
 use std::fmt::Debug;
@@ -733,19 +734,6 @@ thread_local! {
         std::cell::RefCell::new(Default::default());
 }
 
-/// Runs `f` with this thread's value of `key`, kept from call to call, or
-/// with a fresh one when a call further up this thread's stack holds it (a
-/// rayon task that this thread stole while waiting inside another).
-pub(crate) fn with_reusable<T: Default, R>(
-    key: &'static std::thread::LocalKey<std::cell::RefCell<T>>,
-    f: impl FnOnce(&mut T) -> R,
-) -> R {
-    key.with(|cell| match cell.try_borrow_mut() {
-        Ok(mut v) => f(&mut v),
-        Err(_) => f(&mut T::default()),
-    })
-}
-
 /// Grid fields made ready once for many gathers by
 /// [`Transfers::prepare`], then read by [`Transfers::gather_prepared`]
 /// from the caller's own loop over pieces of the particles. Reused from
@@ -874,85 +862,6 @@ fn interleave_block<const L: usize>(fields: &[&[f64]], points: Range<usize>, blo
             point[q] = if q < nq { cols[q][p] } else { 0.0 };
         }
     }
-}
-
-/// Values per cache line (64 bytes, the line of current x86_64 and
-/// aarch64 processors): a lane group of two or four values then never
-/// straddles two lines when the points hold a multiple of it.
-const LINE: usize = 8;
-
-/// `buf` grown to hold `len` values from a cache-line boundary; returns
-/// those. They start at [`line_offset`] while `buf` is not changed. Where
-/// `buf` grew, and so may have moved (the boundary with it), the new
-/// values are zero and the old ones keep their place in `buf`, not in the
-/// window: callers keep `buf` all zero, or refill the window.
-fn cache_aligned(buf: &mut Vec<f64>, len: usize) -> &mut [f64] {
-    let need = len
-        .checked_add(LINE - 1)
-        .expect("a buffer that fits in memory");
-    if buf.len() < need {
-        buf.resize(need, 0.0);
-    }
-    let at = line_offset(buf);
-    &mut buf[at..at + len]
-}
-
-/// Values from the start of `buf` to its first cache-line boundary.
-fn line_offset(buf: &[f64]) -> usize {
-    buf.as_ptr().align_offset(8 * LINE).min(LINE - 1)
-}
-
-/// `v` in pieces of `size` (the last shorter), then empty pieces for ever;
-/// so an empty `v` (an output or column not asked for) gives as many empty
-/// pieces as the caller takes.
-pub(crate) fn pieces_of<T>(v: &mut [T], size: usize) -> impl Iterator<Item = &mut [T]> {
-    v.chunks_mut(size)
-        .chain(std::iter::repeat_with(|| &mut [][..]))
-}
-
-/// An empty vector with the allocation of `v`, for elements of the same
-/// size and alignment: a list of borrowed slices, kept between calls as an
-/// empty `Vec<&'static mut [f64]>`, is filled with slices of a shorter
-/// lifetime for one call and handed back, so the list allocates only
-/// when it grows.
-pub(crate) fn recycle<A, B>(mut v: Vec<A>) -> Vec<B> {
-    const {
-        assert!(
-            std::mem::size_of::<A>() == std::mem::size_of::<B>()
-                && std::mem::align_of::<A>() == std::mem::align_of::<B>()
-        )
-    };
-    v.clear();
-    let mut v = std::mem::ManuallyDrop::new(v);
-    // SAFETY: the pointer and capacity are those of a `Vec<A>`'s allocation;
-    // `B` has the size and alignment of `A`, so it is the allocation of a
-    // `Vec<B>` of that capacity, which the new vector then owns alone (the
-    // old one is not dropped). The length is 0: no `B` is claimed to exist.
-    unsafe { Vec::from_raw_parts(v.as_mut_ptr().cast::<B>(), 0, v.capacity()) }
-}
-
-/// The pieces of the first `n` values of every output for pieces of
-/// `size` particles, into `flat` (cleared first): piece `c` of output `q`
-/// at `c * stride + q`, where `stride` (returned) is the number of outputs,
-/// at least 1 (an empty placeholder per piece where there are none). An
-/// empty output (a value or column not asked for) gives empty pieces.
-pub(crate) fn chunked<'a>(
-    outs: &'a mut [&mut [f64]],
-    n: usize,
-    size: usize,
-    flat: &mut Vec<&'a mut [f64]>,
-) -> usize {
-    let nchunks = n.div_ceil(size);
-    let stride = outs.len().max(1);
-    flat.clear();
-    flat.resize_with(nchunks * stride, Default::default);
-    for (q, o) in outs.iter_mut().enumerate() {
-        let o: &mut [f64] = if o.is_empty() { o } else { &mut o[..n] };
-        for (c, piece) in pieces_of(o, size).take(nchunks).enumerate() {
-            flat[c * stride + q] = piece;
-        }
-    }
-    stride
 }
 
 /// The outputs of one batch for a piece of the particles: values of the

@@ -143,7 +143,7 @@ impl VolumeRuntime for DeformationRuntime {
         let n = jxx.len();
         let mut columns: [&mut [f64]; 7] = [jxx, jxy, jyx, jyy, jdet, vol, v0];
         let mut pieces = Vec::new();
-        let stride = crate::transfer::chunked(&mut columns, n, C, &mut pieces);
+        let stride = crate::buffers::chunked(&mut columns, n, C, &mut pieces);
         let bad = pieces
             .par_chunks_mut(stride)
             .enumerate()
