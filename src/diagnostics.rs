@@ -240,21 +240,19 @@ const SIN_COS_REDUCED: f64 = 1.0e5;
 pub fn sin_cos_block(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
     assert!(sin.len() == theta.len() && cos.len() == theta.len());
     #[cfg(target_arch = "x86_64")]
-    if crate::transfer::avx2_found() {
-        // SAFETY: the processor has AVX2.
-        unsafe { sin_cos_avx(theta, sin, cos) };
+    if let Some(avx2) = crate::simd::Avx2::detect() {
+        // SAFETY: `avx2` proves that the processor has AVX2.
+        unsafe { sin_cos_avx(avx2, theta, sin, cos) };
         return;
     }
     sin_cos_lanes(theta, sin, cos);
 }
 
-/// [`sin_cos_lanes`] compiled for AVX2.
-///
-/// # Safety
-/// The processor has AVX2.
+/// [`sin_cos_lanes`] compiled for AVX2, which the processor has (the
+/// proof `_avx2`).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn sin_cos_avx(theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+fn sin_cos_avx(_avx2: crate::simd::Avx2, theta: &[f64], sin: &mut [f64], cos: &mut [f64]) {
     sin_cos_lanes(theta, sin, cos);
 }
 

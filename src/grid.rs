@@ -9,7 +9,7 @@
 //! or mirror images for walls and outflow), and [`Grid::fill`] writes the ghost
 //! layers from the interior before a stencil reads them.
 
-use crate::transfer::KernelLanes;
+use crate::simd::KernelLanes;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -175,9 +175,9 @@ impl Axis {
     /// lattice: of one position (`f64`) or of several at once.
     #[inline(always)]
     pub fn coord<V: KernelLanes>(&self, x: V, stagger: Stagger) -> V {
-        let xi = (x - V::splat(self.lo)) / V::splat(self.d) + V::splat(GHOST as f64);
+        let xi = (x - x.splat(self.lo)) / x.splat(self.d) + x.splat(GHOST as f64);
         match stagger {
-            Stagger::Cell => xi - V::splat(0.5),
+            Stagger::Cell => xi - x.splat(0.5),
             Stagger::Node => xi,
         }
     }

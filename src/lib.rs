@@ -23,6 +23,7 @@ pub mod particles;
 pub mod plugin;
 pub mod run;
 pub mod scenario;
+pub mod simd;
 pub mod state;
 pub mod step;
 pub mod study;

@@ -4,7 +4,8 @@
 use crate::error::ScenarioError;
 use crate::plugin::Kernel;
 use crate::register_plugin;
-use crate::transfer::{floor_split, KernelLanes, Spline1D, SplineTransfers, Transfers};
+use crate::simd::{floor_split, KernelLanes};
+use crate::transfer::{Spline1D, SplineTransfers, Transfers};
 use serde::{Deserialize, Serialize};
 
 /// `{"type": "bspline", "order": 2}`.
@@ -70,11 +71,11 @@ impl Spline1D for Linear {
     fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
         let f = xi.floor_lanes();
         let t = xi - f;
-        let (zero, one) = (V::splat(0.0), V::splat(1.0));
+        let (zero, one) = (xi.splat(0.0), xi.splat(1.0));
         (
             f,
             [one - t, t, zero, zero],
-            [V::splat(-1.0), one, zero, zero],
+            [xi.splat(-1.0), one, zero, zero],
         )
     }
 }
@@ -87,16 +88,16 @@ impl Spline1D for Quadratic {
     }
     #[inline(always)]
     fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
-        let half = V::splat(0.5);
+        let half = xi.splat(0.5);
         let c = (xi + half).floor_lanes();
         let d = xi - c; // in [-1/2, 1/2)
         let a = half - d;
         let b = half + d;
-        let zero = V::splat(0.0);
+        let zero = xi.splat(0.0);
         (
-            c - V::splat(1.0),
-            [half * a * a, V::splat(0.75) - d * d, half * b * b, zero],
-            [-a, V::splat(-2.0) * d, b, zero],
+            c - xi.splat(1.0),
+            [half * a * a, xi.splat(0.75) - d * d, half * b * b, zero],
+            [-a, xi.splat(-2.0) * d, b, zero],
         )
     }
 }
@@ -109,7 +110,7 @@ impl Spline1D for Cubic {
     }
     #[inline(always)]
     fn eval_lanes<V: KernelLanes>(xi: V) -> (V, [V; 4], [V; 4]) {
-        let c = V::splat;
+        let c = |v| xi.splat(v);
         let f = xi.floor_lanes();
         let t = xi - f; // in [0, 1)
         let s = c(1.0) - t;
@@ -210,7 +211,7 @@ mod tests {
             ];
             (i - 1, w, dw)
         }
-        let mut xs = crate::transfer::awkward_values();
+        let mut xs = crate::simd::awkward_values();
         xs.extend([1e9 - 0.5, -1e9 + 0.5, 1e9 + 0.5, 4.5e15, -4.5e15]);
         // Where `c - 1 + 1` need not be `c` (both saturate).
         xs.extend([2f64.powi(53) + 2.0, -(2f64.powi(53) + 2.0), 9.1e18]);
