@@ -25,6 +25,7 @@ pub mod plugin;
 pub mod provenance;
 pub mod run;
 pub mod scenario;
+pub mod simd;
 pub mod state;
 pub mod study;
 pub mod transfer;

@@ -7,8 +7,8 @@
 //! too, against the public API.
 
 pub use flipmhd::{
-    buffers, checkpoint, cycle, diagnostics, error, grid, inventory, mhd, output, particles,
-    plugin, register_plugin, scenario, state, transfer,
+    buffers, checkpoint, cli, compare, cycle, diagnostics, error, grid, inventory, mhd, output,
+    particles, plugin, provenance, register_plugin, run, scenario, simd, state, study, transfer,
 };
 
 #[path = "../plugins/mod.rs"]
