@@ -4,9 +4,10 @@
 //!
 //! `cargo run --release --example bandwidth -- [--mb 1.6,16,64,256] [--threads 1,2]`
 //!
-//! A step of the cycle reads and writes some 500 bytes per particle; once
-//! the particle arrays outgrow the second-level cache, this rate bounds it
-//! (see docs/performance.md).
+//! A step of the cycle reads and writes the particle columns; once they
+//! outgrow the second-level cache, this rate bounds the passes that stream
+//! them from memory (see docs/performance.md, "Memory bandwidth, and what a
+//! second thread gains").
 
 use std::time::Instant;
 

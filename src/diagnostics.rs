@@ -81,7 +81,7 @@ pub fn sum_in_chunks<const N: usize>(
     s
 }
 
-/// Sums over the particles: over fixed chunks of [`TOTALS_CHUNK`] in
+/// Sums over the particles: over fixed chunks of 8192 particles in
 /// parallel, each in index order, the chunks' sums added in chunk order
 /// (the same bits for any thread count; up to one chunk, the plain sums
 /// in index order).
@@ -229,9 +229,12 @@ const SIN_COS_REDUCED: f64 = 1.0e5;
 /// with a two-part π/2 does. Fine for sums like a mode amplitude.
 ///
 /// A loop over a whole block without a call per element, which the
-/// compiler puts in vector lanes: a per-particle observation (the
-/// Kelvin–Helmholtz mode amplitude) spent more time in `sin_cos` than the
-/// step's grid solve did. The angle is reduced by the nearest multiple of
+/// compiler puts in vector lanes, for a per-particle observation such as
+/// the Kelvin–Helmholtz mode amplitude: the diagnostics of `cargo run
+/// --release --example scaling -- --sizes 256 --ppc 4 --threads 1 --steps
+/// 10 --scenes kh` take 20.2 ns per particle-step with a `sin_cos` per
+/// particle and 10.1 with this block (best of eight alternated rounds,
+/// 997838a, 2026-12-17). The angle is reduced by the nearest multiple of
 /// π/2 (π/2 in two parts, Cody–Waite), the remainder `r` (|r| ≤ π/4) goes
 /// through the Taylor series of sine to `r¹⁷` and of cosine to `r¹⁸` (the
 /// first terms left out are below 1e-19), and the quadrant swaps and signs

@@ -116,9 +116,13 @@ pub struct ParticleSpec {
     pub heat_kinetic_deficit: bool,
     /// Reorder the particles by cell every this many steps (0: never), so
     /// that transfers touch memory in order and each deposit chunk covers
-    /// few grid rows. In a mixed flow unsorted particles make a step
-    /// 1.4–1.65× slower (docs/performance.md). The order changes round-off
-    /// only, and the particles' indices in the snapshots.
+    /// few grid rows. In random order (a well-mixed flow) Kelvin–Helmholtz
+    /// at 256² × 4 on two threads takes 237–260 ns per particle-step
+    /// unsorted and 158–172 sorted every step (`cargo run --release
+    /// --example scaling -- --sizes 256 --ppc 4 --threads 2 --steps 20
+    /// --scenes kh --shuffle --sort-every 0`, and `--sort-every 1`;
+    /// 8bdc076, 2026-12-15). The order changes round-off only, and the
+    /// particles' indices in the snapshots.
     #[serde(default = "default_sort_every")]
     pub sort_every: u64,
 }

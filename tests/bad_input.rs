@@ -324,10 +324,10 @@ fn unknown_field_is_named_with_its_line() {
     );
 }
 
-/// Fails today (program bug): with any `--set` the scenario is re-parsed from
-/// a pretty-printed merge, so the reported line:column is that of the merged
-/// text (e.g. `nz.json (with --set overrides applied):25:8` for a file of 18
-/// lines), not of the user's file.
+/// With a `--set` override the reported line:column is still that of the
+/// user's file, not of the text merged with the overrides (which would
+/// give e.g. `nz.json (with --set overrides applied):25:8` for a file of 18
+/// lines).
 #[test]
 fn unknown_field_position_refers_to_the_file_even_with_overrides() {
     let tmp = TempDir::new().unwrap();
@@ -512,10 +512,10 @@ fn zero_end_time_is_rejected() {
     assert_mentions(&e, "t_end = 0", &["time.t_end"]);
 }
 
-/// Fails today (program bug) if the grid is accepted and the allocation
-/// aborts: validation allows 65536 × 65536 cells, and `check` then dies with
-/// `memory allocation of … bytes failed` and SIGABRT (exit 134) instead of a
-/// clear error. Run under `ulimit -v` so the test cannot eat the machine.
+/// A grid of 65536 × 65536 cells is refused with a clear error before
+/// anything is allocated: were it accepted, `check` would die with `memory
+/// allocation of … bytes failed` and SIGABRT (exit 134). Run under `ulimit
+/// -v` so the test cannot eat the machine.
 #[cfg(unix)]
 #[test]
 fn huge_grid_is_refused_cleanly() {
@@ -610,10 +610,10 @@ fn missing_scenario_file_is_named() {
     );
 }
 
-/// Fails today (cosmetic program bug): the I/O cause is printed twice, once
-/// in the message and again appended to the `fix:` hint by anyhow's `{:#}`
-/// chain: `… (os error 2)\n  fix: check the path and that the file is
-/// readable: No such file or directory (os error 2)`.
+/// The I/O cause is printed once, in the message, and not again appended
+/// to the `fix:` hint by anyhow's `{:#}` chain (which would give `… (os
+/// error 2)\n  fix: check the path and that the file is readable: No such
+/// file or directory (os error 2)`).
 #[test]
 fn io_cause_is_printed_once() {
     let tmp = TempDir::new().unwrap();

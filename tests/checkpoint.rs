@@ -231,8 +231,9 @@ fn a_stopped_and_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
     }
 }
 
-/// The field loop at 64×32 to t = 1 (about 340 steps, a second or two):
-/// long enough to be killed after its first checkpoint.
+/// The field loop at 64×32 to t = 1 (about 340 steps, a second or two run
+/// to the end, 2026-12-15): long enough to be killed after its first
+/// checkpoint.
 const LONG: [&str; 4] = [
     "grid.nx=64",
     "grid.ny=32",

@@ -575,7 +575,8 @@ fn a_signal_stops_a_run_with_its_outputs_written() {
     for (signal, code) in [("INT", 130), ("TERM", 143)] {
         let tmp = TempDir::new().unwrap();
         let dir = tmp.path().join("ot");
-        // 128² to t = 0.5 takes about 8 s: long enough to be interrupted.
+        // 128² to t = 0.5 takes about 8 s (its `wall_seconds` run to the
+        // end, 2026-12-15): long enough to be interrupted.
         let mut child = Command::new(env!("CARGO_BIN_EXE_flipmhd"))
             .current_dir(tmp.path())
             .args([

@@ -5,12 +5,15 @@ mod common;
 use common::{error, run_scenario};
 
 /// The exact density falls to ~1e-2 in the centre, where equal-volume
-/// particles of the initial lattice spread to one per several cells. Measured
-/// at 256 cells: density L1 1.7e-2 with the shipped set-up (energy pressure;
-/// the deformation-gradient update only normalises the reported density, and
-/// isolated particles then report their own `m/V`), 4.6e-2 with the seed
-/// paper's volume-normalised pressure, 4.6e-2 with fixed volumes. We assert
-/// 0.025 and 0.06. See docs/findings.md for resolution.
+/// particles of the initial lattice spread to one per several cells. At
+/// 256 cells the density L1 is 1.7e-2 with the shipped set-up (energy
+/// pressure; the deformation-gradient update only normalises the reported
+/// density, and isolated particles then report their own `m/V`), 4.6e-2
+/// with the seed paper's volume-normalised pressure, 4.6e-2 with fixed
+/// volumes (`errors.density_l1` of `flipmhd run scenarios/einfeldt.json
+/// --no-snapshots --set grid.nx=256`, with `--set
+/// grid_solver.pressure=density` or `--set volume.type=none`, 2026-12-14).
+/// We assert 0.025 and 0.06. See docs/findings.md for resolution.
 #[test]
 fn near_vacuum_rarefaction_stays_positive() {
     for (pressure, bound) in [("density", 0.06), ("energy", 0.025)] {
@@ -22,7 +25,8 @@ fn near_vacuum_rarefaction_stays_positive() {
         assert_eq!(s.health.floors_used, 0);
         assert!(s.conservation.mass_rel < 1e-13);
         // Counting the outflow sides' pressure work and the limiter's heat,
-        // energy is conserved to round-off (measured 3e-16 to 2e-15).
+        // energy is conserved to round-off (3e-16 to 2e-15 in these runs,
+        // 2026-12-14).
         assert!(s.health.limiters_used > 0);
         assert!(
             s.conservation.energy_rel < 1e-12,

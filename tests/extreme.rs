@@ -16,6 +16,10 @@ use common::{flipmhd, repo};
 
 use flipmhd::study::{study, StudyOptions, StudyRow};
 
+/// The study's rows at its default ladder. The figures given as measured
+/// in the comments below are those of this study's report, `flipmhd study
+/// scenarios/studies/extreme.json` (report.md), on 2026-12-15; the 64² ones
+/// are of `--ladder full` (docs/results/extreme/report.md).
 fn rows() -> Vec<StudyRow> {
     let tmp = tempfile::tempdir().unwrap();
     let opts = StudyOptions {

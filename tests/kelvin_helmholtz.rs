@@ -7,10 +7,13 @@ use common::{error, run_scenario};
 /// The problem solves Landau–Miles for its own parameters (σ = 5.5696 for
 /// ρ 1/2, ΔU = 1, p = 2.5, γ = 5/3, k = 4π) and fits ln A(t) over the linear
 /// phase, from A = 2 A(0) (the seed has relaxed onto the eigenmode) to
-/// A = 6 A(0) (onset of saturation). Measured: 12.3% below theory at 64²,
-/// 5.8% at 128² (the finite-width numerical shear layer grows more slowly than
-/// a vortex sheet, less so as it thins). The bound is 10% at 128²; we
-/// also require the error to fall with resolution.
+/// A = 6 A(0) (onset of saturation). The rate is 12.3% below theory at
+/// 64², 5.8% at 128² (`errors.growth_rate_rel_error` of these runs,
+/// `flipmhd run scenarios/kelvin_helmholtz.json --no-snapshots --set
+/// grid.nx=N --set grid.ny=N --set time.t_end=0.8`, 2026-12-14): the
+/// finite-width numerical shear layer grows more slowly than a vortex
+/// sheet, less so as it thins. The bound is 10% at 128²; we also
+/// require the error to fall with resolution.
 #[test]
 fn growth_rate_matches_vortex_sheet_theory() {
     let run = |n: &str| {
@@ -33,8 +36,9 @@ fn growth_rate_matches_vortex_sheet_theory() {
         rel < error(&coarse, "growth_rate_rel_error"),
         "error does not fall with resolution"
     );
-    // The fit span lies inside the linear phase measured at 128²: the local
-    // rate peaks near t = 0.5 and falls after t ≈ 0.6.
+    // The fit span lies inside the linear phase at 128²: the local rate
+    // peaks near t = 0.5 and falls after t ≈ 0.6 (docs/findings.md,
+    // section 5, 2026-12-14).
     let (t0, t1) = (
         error(&s, "growth_rate_fit_start"),
         error(&s, "growth_rate_fit_end"),

@@ -2,6 +2,11 @@
 //!
 //! Resolutions are the smallest that discriminate; the headline
 //! figures (field loop at 128×64 to t = 2) are run at full size.
+//!
+//! A figure given below as measured is that of the test's own runs, the
+//! same as `flipmhd run scenarios/NAME.json --no-snapshots --set …` with
+//! the test's overrides (the summary's `errors`, `conservation` and
+//! `magnetic`), on 2026-12-14.
 
 mod common;
 
@@ -247,8 +252,8 @@ fn orszag_tang_converges_to_the_reference() {
 
 /// The headline: Orszag–Tang at 256² to t = 0.5 completes with
 /// positive density and pressure for both vector-potential strategies
-/// (about 80 s each on 2 cores; the projection from particle moments fails
-/// here, docs/mhd.md), and the error against the 512² reference is below
+/// (over a minute each on 2 cores; the projection from particle moments
+/// fails here, docs/mhd.md), and the error against the 512² reference is below
 /// the 64² one (measured 4.4e-3 and 4.3e-3 against 2.4e-2).
 #[test]
 fn orszag_tang_256_completes_with_both_vector_potentials() {

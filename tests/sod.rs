@@ -5,12 +5,14 @@ mod common;
 use common::{error, run_scenario};
 
 /// Athena++ asserts L1 ≤ 0.011 at 128 cells (second order, HLLC); we ask of
-/// our FLIP scheme at twice the resolution the 0.01 the issue sets. Measured:
-/// 5.5e-3 (deformation gradient), 4.9e-3 (trace-only), 4.8e-3 (fixed
-/// volumes) with the shipped energy pressure, where the volume update only
-/// normalises the reported density; 8.8e-3 with the seed paper's
-/// volume-normalised pressure, which we check too. Volume evolution does not
-/// help a shock tube.
+/// our FLIP scheme at twice the resolution the 0.01 the issue sets. The
+/// error is 5.5e-3 (deformation gradient), 4.9e-3 (trace-only), 4.8e-3
+/// (fixed volumes) with the shipped energy pressure, where the volume
+/// update only normalises the reported density; 8.8e-3 with the seed
+/// paper's volume-normalised pressure, which we check too
+/// (`errors.density_l1` of `flipmhd run scenarios/sod.json --no-snapshots
+/// --set grid.nx=256 --set volume.type=V --set grid_solver.pressure=P`,
+/// 2026-12-14). Volume evolution does not help a shock tube.
 #[test]
 fn sod_density_error_at_256_cells() {
     for (volume, pressure) in [
@@ -34,8 +36,9 @@ fn sod_density_error_at_256_cells() {
         );
         // Energy: force and work are adjoint and the kinetic energy the FLIP
         // increments drop is returned as heat (particles.heat_kinetic_deficit,
-        // default), so the total holds to round-off (measured 2e-15; classic
-        // FLIP without the heat loses 2.9e-4).
+        // default), so the total holds to round-off (2e-15 in these runs;
+        // classic FLIP, `--set particles.heat_kinetic_deficit=false`, loses
+        // 2.9e-4; 2026-12-14).
         assert!(
             s.conservation.energy_rel < 1e-12,
             "{volume}: energy {}",
@@ -47,9 +50,10 @@ fn sod_density_error_at_256_cells() {
 
 /// A shock-capturing scheme converges at first order in L1 near
 /// discontinuities (ratio 0.5); Athena++ asserts 0.6 at second order. We
-/// require err(512)/err(256) ≤ 0.75 (measured 0.64 and 0.61). With the
-/// volume-normalised pressure the contact goes unstable at 512 cells
-/// (docs/findings.md), so that combination is not part of this test.
+/// require err(512)/err(256) ≤ 0.75 (0.64 and 0.61 in these runs,
+/// 2026-12-14). With the volume-normalised pressure the contact goes
+/// unstable at 512 cells (docs/findings.md), so that combination is not
+/// part of this test.
 #[test]
 fn sod_converges_from_256_to_512_cells() {
     for volume in ["deformation_gradient", "none"] {
@@ -72,10 +76,11 @@ fn sod_converges_from_256_to_512_cells() {
 
 /// Why the seed paper's volume-normalised pressure fails at Sod's contact:
 /// the density `Σ m W / Σ V W` does not see a void, so nothing closes one,
-/// and the particles open a gap at the contact. Measured at 256 cells, the
-/// emptiest occupied cell holds 0.6% of its area in particle volume with the
-/// paper's pressure, 61% with the energy pressure (which sees the missing
-/// mass). We assert < 5% and > 40%.
+/// and the particles open a gap at the contact. At 256 cells the emptiest
+/// occupied cell holds 0.6% of its area in particle volume with the
+/// paper's pressure, 61% with the energy pressure, which sees the missing
+/// mass (`health.min_cell_fill` of these runs, 2026-12-14). We assert < 5%
+/// and > 40%.
 #[test]
 fn volume_normalised_pressure_opens_a_void_at_the_contact() {
     let fill = |pressure: &str| {

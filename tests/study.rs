@@ -78,7 +78,7 @@ fn read_results(dir: &Path) -> StudyResults {
 fn tiny_study_writes_its_files_fits_the_order_and_resumes() {
     let tmp = TempDir::new().unwrap();
     // 32x16 and 128x64: the second rung runs about 2.5 s, long enough to be
-    // interrupted in.
+    // interrupted in (its `wall_seconds` in this study, 2026-12-14).
     let file = wave_study(tmp.path(), &[32, 128], "");
     let out = tmp.path().join("out");
     let mut child = Command::new(env!("CARGO_BIN_EXE_flipmhd"))
@@ -178,9 +178,10 @@ fn tiny_study_writes_its_files_fits_the_order_and_resumes() {
         assert!(report.contains(png), "report shows {png}");
     }
 
-    // The fitted order: the scheme is second order in space; measured 1.90
-    // (moving grid) and 1.83 (projection) between 32x16 and 64x32, and the
-    // error of a first-order method would halve per doubling (order 1).
+    // The fitted order: the scheme is second order in space; 1.90 (moving
+    // grid) and 1.83 (projection) between 32x16 and 64x32 (this study with
+    // the ladder [32, 64], 2026-12-14), and the error of a first-order
+    // method would halve per doubling (order 1).
     // Between 32 and 128 cells the band [1.6, 2.4] separates the two.
     for v in ["moving grid", "projection"] {
         let rows: Vec<&StudyRow> = results.rows.iter().filter(|r| r.variant == v).collect();
@@ -242,8 +243,9 @@ fn ladder_order_and_renames() {
         .filter(|r| r.variant == "moving grid")
         .collect();
     assert_eq!(mg[0].resolution, 32, "rows keep the ladder's order");
-    // Error 3.2e-6 at 16x8 and 1.0e-6 at 32x16 (order 1.65): a positive
-    // order, which a fit in ladder order would have made negative.
+    // Error 3.2e-6 at 16x8 and 1.0e-6 at 32x16 (order 1.65, this study's
+    // rows, 2026-12-15): a positive order, which a fit in ladder order would
+    // make negative.
     let c = flipmhd::study::convergence(&mg);
     assert!(c.order.is_some_and(|o| o > 1.0), "{c:?}");
     let report = fs::read_to_string(out.join("report.md")).unwrap();

@@ -9,8 +9,10 @@ use common::{error, run_scenario};
 /// the density is exactly uniform whatever the particle positions: the noise
 /// stays at round-off (bound 1e-12). With fixed volumes the grid density
 /// `Σ m W / ΔV` sees the jittered lattice drifting through the cells
-/// (aliasing): measured density noise 5e-4 and velocity noise 1e-3 c_s at
-/// 32², t = 2; we assert it is at least 1e-6, i.e. a million times larger.
+/// (aliasing): density noise 5e-4 and velocity noise 1e-3 c_s at 32², t = 2
+/// (`errors` of `flipmhd run scenarios/uniform_drift.json --no-snapshots
+/// --set volume.type=none`, 2026-12-14); we assert it is at least 1e-6, a
+/// million times the bound with volume evolution.
 #[test]
 fn volume_evolution_suppresses_drift_noise() {
     let with = run_scenario("uniform_drift.json", &["volume.type=deformation_gradient"]);

@@ -19,8 +19,8 @@
 //!   FLIP. It is independent of particle volumes, so a volume update then only
 //!   changes the density the run reports and measures, not the flow.
 //!
-//! (Weighting force and work by the projected volume `V_c` instead of ΔV,
-//! which we tried, is the `energy` choice in disguise: `p V_c = (γ − 1) E_c`
+//! (Weighting force and work by the projected volume `V_c` instead of ΔV
+//! would be the `energy` choice in disguise: `p V_c = (γ − 1) E_c`
 //! exactly.)
 //!
 //! The viscosity is compression-only over the whole step: a cell given
@@ -64,7 +64,10 @@ pub struct ExplicitLagrangian {
     /// gained, `(m_eff − m) ū·Δu`, is given to its particles as heat, so
     /// energy stays conserved. It is negative where the node decelerates
     /// (about a third of the uses in the shipped blast), and a large floor
-    /// (0.9 or more in the blast) can then drive a particle's energy negative.
+    /// can then drive a particle's energy negative: the blast fails so at
+    /// 0.9 (`flipmhd run scenarios/blast_hydro.json --no-snapshots --set
+    /// grid_solver.node_mass_floor=0.9`, 2026-12-14; docs/findings.md,
+    /// section 4).
     #[serde(default)]
     pub node_mass_floor: f64,
 }
@@ -261,9 +264,12 @@ impl GridSolverRuntime for ExplicitRuntime {
             .zip(s.node_u.par_chunks(nxn).zip(s.node_v.par_chunks(nxn)))
             .for_each(|(w, (u, v))| {
                 for (w, (u, v)) in w.iter_mut().zip(u.iter().zip(v)) {
-                    // Not `hypot` (a library call, a quarter of
-                    // `stable_dt`'s instructions): the two differ by
-                    // round-off, and
+                    // Not `hypot`, a library call per node: with it
+                    // `stable_dt` takes 20.4 M instructions, without it
+                    // 15.5 M (`valgrind --tool=callgrind
+                    // target/release/examples/scaling --sizes 128 --ppc 4
+                    // --threads 1 --steps 3 --scenes kh`, 78cdf2f,
+                    // 2026-12-17). The two differ by round-off, and
                     // u² + v² overflows only past 1e154, where the step
                     // fails either way.
                     *w = (u * u + v * v).sqrt();
@@ -309,7 +315,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                         // exceed p where β is low, and where the flow turns
                         // within a step its (negative) work then takes more
                         // internal energy than the particles hold
-                        // (Orszag–Tang at 256² failed so, docs/mhd.md).
+                        // (Orszag–Tang at 256² fails so, docs/mhd.md).
                         let cs = (gas * p.max(0.0) / rho).sqrt();
                         q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
                     }
@@ -487,7 +493,8 @@ impl GridSolverRuntime for ExplicitRuntime {
             self.viscosity_dropped += turned;
             grid.fill(Stagger::Cell, &mut self.ptot, None);
             grid.fill(Stagger::Cell, &mut self.turned, None);
-            // The nodes that read a dropped cell's pressure, as before.
+            // The nodes that read a dropped cell's pressure, updated again
+            // as the first pass updates every node.
             update_nodes!(Some(&self.turned));
             fill_nodes(grid, s);
             grid.fill(Stagger::Node, &mut self.redone, None);
@@ -962,7 +969,7 @@ mod tests {
     /// dropped their viscosity, and then only the cells around those nodes.
     /// Whatever it leaves must be what updating every node and cell again
     /// gives, bit for bit, and the viscous pressure and the cell work must
-    /// be what the formulas give as written before the passes were fused
+    /// be what the formulas give computed pass by pass, as the reference
     /// (spelled out here; the grid's cell area, 0.7/108, is not a power of
     /// two, so a regrouped product shows, and Δx ≠ Δy). Checked on grids with periodic
     /// sides, walls and an outflow side (a dropped cell on a periodic side
@@ -1052,9 +1059,10 @@ mod tests {
                 crate::state::derive_primitives(&grid, &mut s, 1.4);
                 let (dt, _) = run.stable_dt(&grid, &s, 1.4, 0.4);
 
-                // D(uⁿ) and (p + q) ΔV as the unfused code had them: the
-                // divergence of the canonical cells, filled; the pressure
-                // of every cell, ghosts from their own (filled) inputs.
+                // The reference D(uⁿ) and (p + q) ΔV, each in a pass of
+                // its own: the divergence of the canonical cells, filled;
+                // the pressure of every cell, ghosts from their own
+                // (filled) inputs.
                 let nxn = grid.x.len(Stagger::Node);
                 let nxc = grid.x.len(Stagger::Cell);
                 let (hx, hy, l) = (0.5 / grid.x.d, 0.5 / grid.y.d, grid.x.d.min(grid.y.d));
@@ -1179,7 +1187,7 @@ mod tests {
                 }
                 assert_eq!(row_uses, at_uses);
                 fill_nodes(&grid, &mut full);
-                // The cell work as the unfused code wrote it.
+                // The reference cell work, in a pass of its own.
                 let (ul, vl) = (&full.node_ul, &full.node_vl);
                 for j in grid.y.canonical(Stagger::Cell) {
                     for i in grid.x.canonical(Stagger::Cell) {

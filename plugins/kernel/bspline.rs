@@ -173,7 +173,7 @@ mod tests {
     }
 
     /// The kernels, written once for every width, give the bits of the
-    /// plain scalar formulas they replaced (kept here as the reference):
+    /// plain scalar formulas kept here as the reference:
     /// bases, weights and derivatives, at integers and beside them,
     /// half-integers, far away, at infinities and NaN.
     #[test]

@@ -89,7 +89,8 @@ pub trait MagneticRuntime: Send + Sync + Debug {
         BTreeMap::new()
     }
     /// Saves the strategy's state beyond its particle columns (markers, a
-    /// Poisson warm start, counters); see [`GridSolverRuntime::save_state`].
+    /// Poisson warm start, counters); see
+    /// [`GridSolverRuntime::save_state`](crate::plugins::grid_solver::GridSolverRuntime::save_state).
     /// The default saves nothing.
     fn save_state(&self, _out: &mut StateSection) {}
     /// Restores what [`save_state`](Self::save_state) saved.

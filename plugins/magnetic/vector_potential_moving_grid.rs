@@ -338,8 +338,10 @@ const NEWTON_STEPS: usize = 20;
 /// move the iterate by round-off. Past those limits (looser remap
 /// settings, targets outside, the one interpolation a remap makes on the
 /// distorted markers before it resets them) `K` has no bound, but the
-/// error `K·1e-18` stays under `1e-14` up to `K = 10⁴`. The test of this
-/// file that asks for round-off fails at `1e-6` and passes at `1e-7`.
+/// error `K·1e-18` stays under `1e-14` up to `K = 10⁴`. With this
+/// constant at `1e-6` the test that asks for round-off fails, at `1e-7` it
+/// passes (`cargo test --release --lib
+/// newton_finds_the_inverse_to_round_off`, ab2ee4f, 2026-12-17).
 ///
 /// There is no residual test at convergence: a small step means a small
 /// residual, the step being the residual through a Jacobian whose size
@@ -1085,8 +1087,8 @@ mod tests {
         }
     }
 
-    /// The distortion measures as they were computed before the edges were
-    /// shared: four edges and four quotients per quadrilateral.
+    /// The distortion measures computed quadrilateral by quadrilateral, as
+    /// the reference: four edges and four quotients per quadrilateral.
     fn distortion_per_quad(m: &Markers, d: f64) -> (f64, f64, f64) {
         let (ax, ay) = (m.ax, m.ay);
         // Edges are measured in units of `d`: about one, so the plain square

@@ -343,8 +343,10 @@ mod tests {
                 assert!(rep.converged, "{b:?} {pc:?}: {rep:?}");
                 iters.push(rep.iterations);
             }
-            // Measured 42 against 74 (periodic, 48²): symmetric Gauss–Seidel
-            // (ω = 1) improves the condition number by a constant factor.
+            // Symmetric Gauss–Seidel (ω = 1) improves the condition number
+            // by a constant factor: 42 iterations against 74 on the
+            // periodic grid (`iters` here, `cargo test --release --lib
+            // ssor_preconditioning_cuts_the_iterations`, 3f11e7c, 2026-12-14).
             assert!(
                 4 * iters[0] < 3 * iters[1],
                 "{b:?}: ssor {} vs plain {}",

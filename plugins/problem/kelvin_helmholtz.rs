@@ -11,7 +11,8 @@
 //! has grown from `fit_growth[0]` to `fit_growth[1]` times its initial value
 //! (default 2 to 6: after the seed, which is not the eigenmode, has relaxed;
 //! before saturation, whose onset at 128² is near 6×, where the local rate
-//! starts to fall).
+//! starts to fall: docs/findings.md, section 5, with its command,
+//! 2026-12-14).
 
 use crate::checkpoint::{StateError, StateSection};
 use crate::diagnostics::{sin_cos_block, sum_in_chunks};

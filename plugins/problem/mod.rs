@@ -95,8 +95,9 @@ pub trait ProblemRuntime: Send + Sync + Debug {
         None
     }
     /// Saves what [`observe`](Self::observe) has gathered (a time series, a
-    /// peak); see [`GridSolverRuntime::save_state`]. The default saves
-    /// nothing.
+    /// peak); see
+    /// [`GridSolverRuntime::save_state`](crate::plugins::grid_solver::GridSolverRuntime::save_state).
+    /// The default saves nothing.
     fn save_state(&self, _out: &mut StateSection) {}
     /// Restores what [`save_state`](Self::save_state) saved.
     fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {

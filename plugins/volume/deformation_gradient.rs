@@ -6,13 +6,14 @@
 //! volume, `ρ_g = Σ m_p W / Σ V_p W`.
 //!
 //! The grid velocity in `∇u_p` is an option. The paper uses the end-of-step
-//! velocity `u^{n+1}`; we default to the time-centred `(uⁿ + u^{n+1})/2`, the
-//! velocity whose divergence the grid solver's `p dV` work uses. Measured on Sod
-//! (docs/findings.md) the two differ by ~10% in the density error; early in
-//! development, with energy shared per unit mass and no kinetic-deficit heat,
-//! `u^{n+1}` made the 512- and 1024-cell tubes grow a post-shock oscillation
-//! that drove a particle's energy negative, which the time-centred velocity
-//! did not.
+//! velocity `u^{n+1}`; the default is the time-centred `(uⁿ + u^{n+1})/2`,
+//! the velocity whose divergence the grid solver's `p dV` work uses, so a
+//! particle's volume changes with its share of the work. With classic FLIP
+//! energy handling (work shared per unit mass, no kinetic-deficit heat)
+//! `u^{n+1}` makes Sod at 512 and 1024 cells grow a post-shock oscillation
+//! that drives a particle's energy negative, where the time-centred
+//! velocity completes (docs/findings.md, section 3, with the command;
+//! 2026-12-14).
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Stagger;
 use crate::particles::{Column, Particles};

@@ -126,7 +126,8 @@ pub trait VolumeRuntime: Send + Sync + Debug {
     }
     /// Saves the update's own state beyond its particle columns (which the
     /// checkpoint holds with the particles); see
-    /// [`GridSolverRuntime::save_state`]. The default saves nothing.
+    /// [`GridSolverRuntime::save_state`](crate::plugins::grid_solver::GridSolverRuntime::save_state).
+    /// The default saves nothing.
     fn save_state(&self, _out: &mut StateSection) {}
     /// Restores what [`save_state`](Self::save_state) saved.
     fn load_state(&mut self, _saved: &StateSection) -> Result<(), StateError> {

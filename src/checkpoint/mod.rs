@@ -28,9 +28,9 @@ use thiserror::Error;
 
 /// The first line of every checkpoint file.
 pub const MAGIC: &[u8] = b"FLIPMHD CHECKPOINT\n";
-/// The layout version this build writes and reads (2: the phase times
-/// gained `sort`, `diagnostics` and `output`; 3: the run's resume records
-/// are one JSON entry).
+/// The layout version this build writes and reads: a file of another
+/// layout is refused ([`CheckpointError::Format`]). It goes up with every
+/// change of what a section holds.
 pub const FORMAT: u32 = 3;
 /// The checkpoint's file name in a run's output directory.
 pub const FILE_NAME: &str = "checkpoint.flipmhd";

@@ -8,18 +8,21 @@
 //! columns at the same index then reads and writes addresses that agree
 //! modulo 4096: the core's loads wait on stores to other columns that only
 //! look the same (4K aliasing); with a power-of-two particle count (2²² at
-//! 1024² × 4, the columns then 32 MiB + 4 KiB apart) it is far worse.
-//! Measured on the seven-column deformation-gradient update
-//! (docs/performance.md, "The eleventh session"), the volume phase took
-//! 12.6 ns per particle-step at 1024² × 4 particles against 5.5 at
-//! 1000² × 4 (best of two rounds), and 4.9 at 1024² × 4 once the columns
-//! were placed (best of three).
+//! 1024² × 4, the columns then 32 MiB + 4 KiB apart) it is far worse. The
+//! volume phase (the seven-column deformation-gradient update) with every
+//! column unplaced takes 12.6 ns per particle-step at 1024² × 4 against 5.5
+//! at 1000² × 4 (best of two rounds of `cargo run --release --example
+//! scaling -- --sizes 1000,1024 --ppc 4 --threads 1 --scenes kh --rounds
+//! 2`, the code of 544024f), and 4.9 at 1024² × 4 with the columns placed
+//! (best of three alternated passes of `--sizes 128,256,512,1024 --ppc 4,9
+//! --threads 1,2 --scenes kh`, eaa9ba4), both on 2026-12-18
+//! (docs/performance.md, "How the hot paths are built, and why").
 //!
 //! Each buffer therefore has a *class*, and starts at its class's offset:
 //! class `c` at `(9 c mod 64) × 64` bytes past a page boundary. (So class
 //! 0 sits 16 bytes from where every unplaced large `Vec`, such as the
-//! step's work arrays, starts; shifting every class by 4 lines was tried
-//! and measured no different.) Each offset
+//! step's work arrays, starts; shifting every class by four lines makes no
+//! measurable difference, b015468, 2026-12-18.) Each offset
 //! is a multiple of the 64-byte cache line (a column is line-aligned too);
 //! any 64 successive classes take distinct offsets; and any 7 successive
 //! classes are at least 9 lines (576 bytes) apart modulo the page (classes

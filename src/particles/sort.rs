@@ -108,8 +108,11 @@ const SORT_PARTS: usize = 8;
 /// price is that every part reads every key (twice): the passes' reads
 /// grow with the number of parts, while only the counting and the
 /// scattered writes are shared out, which on two threads still beats one
-/// serial pass. Per-part counts of particle chunks would scale further, at
-/// the cost of a count array per part.
+/// serial pass: `sort` 1.4 → 1.1 ns per particle-step at 256² × 4 (best of
+/// twelve rounds of `cargo run --release --example scaling -- --sizes 256
+/// --ppc 4 --threads 1,2 --steps 10 --scenes kh`, alternated with the
+/// serial sort, d42a1d7, 2026-12-18). Per-part counts of particle chunks
+/// would scale further, at the cost of a count array per part.
 fn counting_sort(cell: &[u32], offsets: &mut [usize], order: &mut [u32], parts: usize) {
     debug_assert!(offsets.iter().all(|&o| o == 0), "offsets come in zeroed");
     debug_assert_eq!(order.len(), cell.len());

@@ -8,10 +8,12 @@ use super::summary::Summary;
 /// or one per core).
 ///
 /// The run loop always executes on a worker thread, so each parallel loop
-/// of the step starts without handing its work to another thread first.
-/// From the main thread every loop of every step paid that hand-off: the
-/// field loop (128×64, 1296 steps, default threads) took 10.1–11.3 s that
-/// way against 8.8–9.3 s on a worker.
+/// of the step starts without handing its work to another thread first;
+/// called from the main thread, every loop of every step pays that
+/// hand-off. The field loop on a worker against from the main thread:
+/// 8.8–9.3 s against 10.1–11.3 s (`flipmhd run scenarios/field_loop.json
+/// --no-snapshots`, default threads, alternated runs, 9a69c73,
+/// 2026-12-15).
 pub(super) fn with_threads(
     threads: Option<usize>,
     f: impl FnOnce() -> Result<Summary, RunError> + Send,

@@ -77,6 +77,10 @@ fn the_crates_problem_runs_and_measures_the_speed_of_sound() {
             .as_f64()
             .unwrap_or_else(|| panic!("no {name} in {}", summary["errors"]))
     };
+    // The figures measured below are this run's `errors`, and at 128 cells
+    // those of `cargo run --release -p flipmhd-plugin-example -- run
+    // examples/plugin_crate/scenarios/acoustic_wave.json --no-snapshots
+    // --set grid.nx=128`, on 2026-12-21.
     // The wave travels at c = √(γ p₀/ρ₀) up to the scheme's dispersion, a
     // second-order error of the scale (k Δx)² = (2π/64)² ≈ 1e-2; measured
     // -0.40% at 64 cells, -0.13% at 128. A wrong γ would miss by far more

@@ -279,8 +279,8 @@ pub fn sedov_xi0(gamma: f64, nu: u32) -> Result<f64, SedovError> {
 /// Errors for invalid `γ` or `ν`, non-positive or non-finite `energy` or
 /// `rho0`, or negative or non-finite `t`.
 ///
-/// Each call re-integrates the similarity ODEs (about a millisecond in an
-/// optimised build); call [`sedov_xi0`] once and reuse it in hot loops.
+/// Each call re-integrates the similarity ODEs (thousands of RK4 steps);
+/// call [`sedov_xi0`] once and reuse it in hot loops.
 pub fn shock_radius(
     gamma: f64,
     nu: u32,
@@ -434,7 +434,7 @@ mod tests {
             let ratio = (w[0] - w[1]) / (w[1] - w[2]);
             assert!((ratio - 16.0).abs() < 3.0, "convergence ratio {ratio}");
         }
-        // Near γ = 1 the solution was cross-checked with an independent
+        // Near γ = 1 the reference values come from an independent
         // (Python, float64) RK4 integration of the raw system of the module
         // docs to λ = e^−4 plus the constant-pressure core: 6.7861575847194
         // (γ = 1.05, ν = 3) and 4.5069459070973 (γ = 1.1, ν = 1).

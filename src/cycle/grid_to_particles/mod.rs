@@ -2,9 +2,9 @@
 //! PIC blend), in one pass over pieces of particles that also runs the
 //! volume update and the push's moves where the step's plan fuses them.
 //!
-//! The node and cell fields are prepared once ([`fields`]); then each
-//! piece of [`G2P_PIECE`] particles is gathered and updated while its
-//! increments are in cache ([`pieces`]; they never make a whole-particle
+//! The node and cell fields are prepared once (`fields.rs`); then each
+//! piece of 2048 particles (`G2P_PIECE`) is gathered and updated while its
+//! increments are in cache (`pieces.rs`; they never make a whole-particle
 //! array). A fused volume update runs on the piece right after, with the
 //! piece's velocity gradient, and fused moves after that.
 
