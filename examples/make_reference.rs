@@ -6,13 +6,12 @@
 //!
 //! The shipped references:
 //! - `tests/reference/orszag_tang.json`: `-- scenarios/orszag_tang.json tests/reference/orszag_tang.json 64 64 --set grid.nx=512 --set grid.ny=512`
-//! - `tests/reference/brio_wu.json`: `-- scenarios/brio_wu.json tests/reference/brio_wu.json 512 1 --set grid.nx=2048`
 
 use anyhow::{bail, Context};
 use flipmhd::cycle::Simulation;
 use flipmhd::grid::Stagger;
 use flipmhd::output::atomic::write_atomic;
-use flipmhd::plugins::problem::reference::{block_average, Reference};
+use flipmhd::plugins::problem::reference::{block_average, OwnRun};
 use flipmhd::scenario::Scenario;
 use std::path::Path;
 
@@ -47,7 +46,7 @@ fn main() -> anyhow::Result<()> {
     }
     let density = block_average(&rho, g.x.n, g.y.n, nx, ny)
         .context("the stored grid must divide the run's grid")?;
-    let r = Reference {
+    let r = OwnRun {
         made_by: format!(
             "cargo run --release --example make_reference -- {} {} {} {} {} ({} x {} cells, {} steps, {:.0} s on {} thread(s) of the development machine, flipmhd {})",
             scenario,

@@ -98,6 +98,23 @@ macro_rules! checkpoint_fields {
 }
 
 impl GridState {
+    /// The velocity of each interior cell, the mean of its four corner
+    /// nodes, x fastest (what snapshots write and reference errors read).
+    pub fn cell_velocity(&self, grid: &Grid) -> (Vec<f64>, Vec<f64>) {
+        let nxn = grid.x.len(Stagger::Node);
+        let mut cu = Vec::with_capacity(grid.cells());
+        let mut cv = Vec::with_capacity(grid.cells());
+        for j in grid.y.canonical(Stagger::Cell) {
+            for i in grid.x.canonical(Stagger::Cell) {
+                let n = j * nxn + i;
+                let corners = [n, n + 1, n + nxn, n + nxn + 1];
+                cu.push(corners.iter().map(|&c| self.node_u[c]).sum::<f64>() / 4.0);
+                cv.push(corners.iter().map(|&c| self.node_v[c]).sum::<f64>() / 4.0);
+            }
+        }
+        (cu, cv)
+    }
+
     fn fields(&self) -> Vec<(&'static str, &Vec<f64>)> {
         checkpoint_fields!(self, as_ref, &)
     }

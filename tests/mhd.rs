@@ -156,22 +156,87 @@ fn orszag_tang_and_rotor_stay_positive() {
     }
 }
 
-/// Brio–Wu converges to the stored reference (our run at 2048 cells): the
-/// density L1 error falls from 128 to 256 to 512 cells (measured 1.50e-2,
-/// 9.9e-3, 6.8e-3).
+/// Brio–Wu converges to Athena++ at 4096 cells (an independent Godunov
+/// code, `tests/reference/athena/`): from 128 to 256 to 512 cells every
+/// error (density, pressure, both velocities, B_y) falls by at least 0.7 a
+/// doubling (measured 0.53–0.63, an order of 0.7–0.9; Athena++'s own
+/// errors fall by 0.51–0.57). At 256 cells the density error is under
+/// 1e-2 (measured 8.9e-3, against Athena++'s own 4.1e-3 at 256 cells: the
+/// issue's target is 6e-3), and the summary names the reference.
 #[test]
-fn brio_wu_converges_to_the_reference() {
-    let e: Vec<f64> = [128, 256, 512]
+fn brio_wu_converges_to_athena() {
+    let fields = [
+        "density_l1",
+        "pressure_l1",
+        "velocity_x_l1",
+        "velocity_y_l1",
+        "magnetic_y_l1",
+    ];
+    let runs: Vec<_> = [128, 256, 512]
+        .iter()
+        .map(|n| run_scenario("brio_wu.json", &[&format!("grid.nx={n}")]))
+        .collect();
+    for f in fields {
+        let e: Vec<f64> = runs.iter().map(|s| error(s, f)).collect();
+        assert!(e[1] < 0.7 * e[0] && e[2] < 0.7 * e[1], "{f}: {e:?}");
+        assert!(
+            runs[0].error_references[f].starts_with("Athena++"),
+            "{f}: {:?}",
+            runs[0].error_references
+        );
+    }
+    assert!(error(&runs[1], "density_l1") < 1e-2, "{:?}", runs[1].errors);
+}
+
+/// Orszag–Tang at t = 0.25 converges to Athena++ (512² averaged to 256²):
+/// from 32² to 64² each field's L1 over its mean falls by at least 0.7
+/// (measured 0.52–0.60 for density, pressure, velocity and B), and the 64²
+/// density error is under 6% of the mean (measured 5.5%; 3.2% at 128²,
+/// 1.9% at 256², `flipmhd run scenarios/orszag_tang.json --set
+/// time.t_end=0.25 --set grid.nx=N --set grid.ny=N`).
+#[test]
+fn orszag_tang_converges_to_athena() {
+    let runs: Vec<_> = [32, 64]
         .iter()
         .map(|n| {
-            error(
-                &run_scenario("brio_wu.json", &[&format!("grid.nx={n}")]),
-                "density_l1",
-            )
+            let (nx, ny) = (format!("grid.nx={n}"), format!("grid.ny={n}"));
+            run_scenario("orszag_tang.json", &[&nx, &ny, "time.t_end=0.25"])
         })
         .collect();
-    assert!(e[1] < 0.85 * e[0] && e[2] < 0.85 * e[1], "{e:?}");
-    assert!(e[2] < 1e-2, "{e:?}");
+    for f in [
+        "density",
+        "pressure",
+        "velocity_x",
+        "velocity_y",
+        "magnetic_x",
+        "magnetic_y",
+    ] {
+        let k = format!("{f}_l1_rel");
+        let e: Vec<f64> = runs.iter().map(|s| error(s, &k)).collect();
+        assert!(e[1] < 0.7 * e[0], "{k}: {e:?}");
+        assert!(runs[1].error_references[&k].starts_with("Athena++"));
+    }
+    assert!(
+        error(&runs[1], "density_l1_rel") < 0.06,
+        "{:?}",
+        runs[1].errors
+    );
+}
+
+/// A regression check, not a physics bound: the rotor against Athena++ at
+/// t = 0.15 (its taper, 512² averaged to 256²) is far off and does not
+/// converge (density L1 over the mean 22% at 64², 25% at 128² and 256², the
+/// velocity 53%, with both vector potentials alike; the target is
+/// 3%). This holds today's 64² figure against getting worse until the
+/// defect is found.
+#[test]
+fn rotor_against_athena_regression() {
+    for strategy in VECTOR_POTENTIALS {
+        let s = with_strategy("rotor.json", strategy, &["grid.nx=64", "grid.ny=64"]);
+        let e = error(&s, "density_l1_rel");
+        assert!(e < 0.25, "{strategy}: {e}");
+        assert!(s.error_references["density_l1"].starts_with("Athena++"));
+    }
 }
 
 /// Linear fast and slow waves: the RMS L1 error after one period falls with
@@ -234,18 +299,21 @@ fn magnetic_tension_slows_and_stops_kelvin_helmholtz() {
     assert!(error(&weak, "amplitude_growth") > 5.0, "{:?}", weak.errors);
 }
 
-/// Orszag–Tang converges to the stored reference (our run at 512²): the
-/// density L1 error at t = 0.5 halves from 32² to 64² (measured 2.4e-2 at
-/// 64², 1.1e-2 at 128²).
+/// Orszag–Tang at t = 0.5 converges to our own 512² run (no independent
+/// reference is stored for that time; the summary says so): the density L1
+/// error halves from 32² to 64² (measured 2.4e-2 at 64², 1.1e-2 at 128²).
 #[test]
 fn orszag_tang_converges_to_the_reference() {
-    let e: Vec<f64> = [32, 64]
+    let runs: Vec<_> = [32, 64]
         .iter()
         .map(|n| {
             let (nx, ny) = (format!("grid.nx={n}"), format!("grid.ny={n}"));
-            error(&run_scenario("orszag_tang.json", &[&nx, &ny]), "density_l1")
+            run_scenario("orszag_tang.json", &[&nx, &ny])
         })
         .collect();
+    let e: Vec<f64> = runs.iter().map(|s| error(s, "density_l1")).collect();
+    let source = &runs[1].error_references["density_l1"];
+    assert!(source.contains("our own run"), "{source}");
     assert!(e[1] < 0.75 * e[0], "{e:?}");
     assert!(e[1] < 0.04, "{e:?}");
 }

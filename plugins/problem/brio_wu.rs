@@ -1,7 +1,9 @@
 //! Brio–Wu MHD shock tube along x (a strip periodic in y): a Riemann
 //! problem whose solution holds a compound wave, so no closed form; the
-//! error `density_l1` is measured against a converged run of ours stored
-//! under `tests/reference/` when the run ends at its time (t = 0.1).
+//! errors of density, pressure, both velocities and `B_y` are measured
+//! against Athena++ at 4096 cells (see [`crate::plugins::problem::reference`])
+//! when the run ends at its time (t = 0.1) with the default states on the
+//! unit tube (Athena++'s `[-0.5, 0.5]` shifted by +0.5).
 //! The uniform `B_x` is the explicit mean field; `B_y` jumps at `x₀`, so
 //! `Ā_z = −B_y (x − x₀)` on each side (continuous, a kink at `x₀`).
 
@@ -14,7 +16,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use crate::plugins::problem::measures::require_positive;
-use crate::plugins::problem::reference::Reference;
+use crate::plugins::problem::reference::{
+    brio_wu_athena, errors_against, references_of, Reference,
+};
 
 /// One side: `[ρ, p, B_y]`.
 type Side = [f64; 3];
@@ -91,7 +95,7 @@ impl Problem for BrioWu {
         }
         Ok(Box::new(BrioWuRuntime {
             cfg: self.clone(),
-            reference: Reference::brio_wu(),
+            reference: (self.is_athenas() && gamma == 2.0).then(brio_wu_athena),
         }))
     }
 }
@@ -99,14 +103,22 @@ impl Problem for BrioWu {
 register_plugin!(
     Problem,
     "brio_wu",
-    "Brio–Wu MHD shock tube along x; error: density L1 against a stored converged run",
+    "Brio–Wu MHD shock tube along x; errors: L1 of density, pressure, velocity and B_y against Athena++ at 4096 cells",
     r#"{"type": "brio_wu", "left": [1.0, 1.0, 1.0], "right": [0.125, 0.1, -1.0], "b_x": 0.75, "x0": 0.5}"#
 );
 
 #[derive(Debug)]
 struct BrioWuRuntime {
     cfg: BrioWu,
-    reference: Option<Reference>,
+    reference: Option<&'static Reference>,
+}
+
+impl BrioWu {
+    /// Whether these are the states of Athena++'s `athinput.bw` (whose
+    /// γ = 2 the build checks too).
+    fn is_athenas(&self) -> bool {
+        self.left == d_left() && self.right == d_right() && self.b_x == d_bx() && self.x0 == d_x0()
+    }
 }
 
 impl InitialField for BrioWuRuntime {
@@ -155,6 +167,10 @@ impl ProblemRuntime for BrioWuRuntime {
     }
 
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
-        crate::plugins::problem::reference::density_errors(self.reference.as_ref(), obs)
+        errors_against(self.reference, obs)
+    }
+
+    fn error_references(&self, obs: &Observation) -> BTreeMap<String, String> {
+        references_of(self.reference, obs)
     }
 }

@@ -1,8 +1,12 @@
 //! Orszag–Tang vortex: a periodic box of supersonic vortices and a
 //! field of two scales, turning into interacting MHD shocks. No closed-form
-//! solution: the error `density_l1` is measured against a converged run of
-//! ours stored under `tests/reference/` (see [`crate::plugins::problem::reference`]), when the
-//! run ends at the reference's time.
+//! solution: at t = 0.25 the errors of density, pressure, velocity and B
+//! are measured against Athena++ (512² averaged to 256²), at t = 0.5 the
+//! density's against a converged run of ours (no independent reference is
+//! stored for that time); see [`crate::plugins::problem::reference`]. The
+//! initial state is Athena++'s `orszag_tang.cpp` on its `[-0.5, 0.5]²`
+//! shifted by +0.5 to the unit box, cell for cell (its stored cells are
+//! this grid's cells at the same index).
 
 use crate::error::ScenarioError;
 use crate::plugin::BuildContext;
@@ -13,7 +17,9 @@ use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
 use crate::plugins::problem::measures::require_periodic;
-use crate::plugins::problem::reference::Reference;
+use crate::plugins::problem::reference::{
+    errors_against, orszag_tang_athena, orszag_tang_own, references_of, Reference,
+};
 
 /// `{"type": "orszag_tang"}` on the unit box (γ = 5/3).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -38,7 +44,6 @@ impl Problem for OrszagTang {
         }
         Ok(Box::new(OtRuntime {
             lo: [g.x.lo, g.y.lo],
-            reference: Reference::orszag_tang(),
         }))
     }
 }
@@ -46,14 +51,23 @@ impl Problem for OrszagTang {
 register_plugin!(
     Problem,
     "orszag_tang",
-    "Orszag–Tang vortex on the periodic unit box; error: density L1 against a stored converged run",
+    "Orszag–Tang vortex on the periodic unit box; errors: L1 of every field against Athena++ at t = 0.25, density L1 against our converged run at t = 0.5",
     r#"{"type": "orszag_tang"}"#
 );
 
 #[derive(Debug)]
 struct OtRuntime {
     lo: [f64; 2],
-    reference: Option<Reference>,
+}
+
+impl OtRuntime {
+    /// The stored solution at the observation's time and domain: Athena++
+    /// where it has one, else our own.
+    fn reference(&self, obs: &Observation) -> Option<&'static Reference> {
+        [orszag_tang_athena(), orszag_tang_own()]
+            .into_iter()
+            .find(|r| r.applies(obs))
+    }
 }
 
 const B0: f64 = 0.282_094_791_773_878_14; // 1/√(4π)
@@ -92,6 +106,10 @@ impl ProblemRuntime for OtRuntime {
     }
 
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
-        crate::plugins::problem::reference::density_errors(self.reference.as_ref(), obs)
+        errors_against(self.reference(obs), obs)
+    }
+
+    fn error_references(&self, obs: &Observation) -> BTreeMap<String, String> {
+        references_of(self.reference(obs), obs)
     }
 }

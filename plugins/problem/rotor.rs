@@ -1,7 +1,11 @@
 //! Magnetic rotor (Balsara & Spicer 1999): a dense disc spinning in a
 //! uniform field launches torsional Alfvén waves and is braked by them. A
-//! robustness test of strong magnetic forces and rotation; no closed form,
-//! so no error measure beyond the run's health and conservation.
+//! test of strong magnetic forces and rotation with no closed form: with
+//! Athena++'s set-up (its taper, the default parameters, γ = 1.4, the unit
+//! box) the errors of density, pressure, velocity and B at t = 0.15 are
+//! measured against Athena++ at 512² averaged to 256² (see
+//! [`crate::plugins::problem::reference`]); otherwise the run reports its
+//! health and conservation only.
 
 use crate::error::ScenarioError;
 use crate::plugin::BuildContext;
@@ -13,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use crate::plugins::problem::measures::require_positive;
+use crate::plugins::problem::reference::{errors_against, references_of, rotor_athena, Reference};
 
 /// `{"type": "rotor", "b_x": 1.4105, "omega": 20, "rho_disc": 10, "pressure": 1}`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -33,6 +38,22 @@ pub struct Rotor {
     /// Disc radius `r₀` and taper radius `r₁`.
     #[serde(default = "d_radii")]
     pub radii: [f64; 2],
+    /// How the disc's edge falls to the ambient state between `r₀` and `r₁`,
+    /// with `f = (r₁ − r)/(r₁ − r₀)` and `ρ = 1 + (ρ_disc − 1) f` either way.
+    #[serde(default)]
+    pub taper: Taper,
+}
+
+/// The rotor's taper between the disc and the ambient gas.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Taper {
+    /// Balsara & Spicer (1999): the speed falls linearly, `|v| = f ω r₀`.
+    #[default]
+    Velocity,
+    /// Athena++'s `rotor.cpp`: the momentum falls linearly, `ρ v = f ρ_disc
+    /// ω (−y, x)` about the centre, so `|v| = f ρ_disc ω r / ρ`.
+    Momentum,
 }
 
 fn d_bx() -> f64 {
@@ -87,10 +108,21 @@ impl Problem for Rotor {
                 "use radii well inside the box (default [0.1, 0.115] on a unit box)",
             ));
         }
+        // Athena++'s set-up, to the digits a scenario file writes.
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+        let athenas = self.taper == Taper::Momentum
+            && close(self.b_x, d_bx())
+            && close(self.omega, d_omega())
+            && close(self.rho_disc, d_rho())
+            && close(self.pressure, d_p())
+            && close(self.radii[0], d_radii()[0])
+            && close(self.radii[1], d_radii()[1])
+            && close(ctx.gamma, 1.4);
         Ok(Box::new(RotorRuntime {
             cfg: self.clone(),
             centre,
             field: UniformField([self.b_x, 0.0]),
+            reference: athenas.then(rotor_athena),
         }))
     }
 }
@@ -98,7 +130,7 @@ impl Problem for Rotor {
 register_plugin!(
     Problem,
     "rotor",
-    "magnetic rotor (Balsara & Spicer): dense spinning disc in a uniform field; robustness test",
+    "magnetic rotor (Balsara & Spicer): dense spinning disc in a uniform field; errors against Athena++ at t = 0.15 with its taper",
     r#"{"type": "rotor", "b_x": 1.4104739588693906, "omega": 20.0, "rho_disc": 10.0, "pressure": 1.0}"#
 );
 
@@ -107,9 +139,15 @@ struct RotorRuntime {
     cfg: Rotor,
     centre: [f64; 2],
     field: UniformField,
+    /// Athena++'s solution, for Athena++'s set-up.
+    reference: Option<&'static Reference>,
 }
 
 impl ProblemRuntime for RotorRuntime {
+    fn primary_error(&self) -> Option<&'static str> {
+        self.reference.map(|_| "density_l1")
+    }
+
     fn initial_state(&self, x: f64, y: f64) -> FluidState {
         let (dx, dy) = (x - self.centre[0], y - self.centre[1]);
         let r = dx.hypot(dy);
@@ -118,10 +156,14 @@ impl ProblemRuntime for RotorRuntime {
         let (rho, u, v) = if r < r0 {
             (self.cfg.rho_disc, -w * dy, w * dx)
         } else if r < r1 {
-            // Taper: density and speed fall linearly to the ambient values.
             let f = (r1 - r) / (r1 - r0);
-            let s = f * w * r0 / r;
-            (1.0 + (self.cfg.rho_disc - 1.0) * f, -s * dy, s * dx)
+            let rho = 1.0 + (self.cfg.rho_disc - 1.0) * f;
+            // The angular velocity the taper gives at r.
+            let s = match self.cfg.taper {
+                Taper::Velocity => f * w * r0 / r,
+                Taper::Momentum => f * self.cfg.rho_disc * w / rho,
+            };
+            (rho, -s * dy, s * dx)
         } else {
             (1.0, 0.0, 0.0)
         };
@@ -137,7 +179,61 @@ impl ProblemRuntime for RotorRuntime {
         Some(&self.field)
     }
 
-    fn errors(&self, _obs: &Observation) -> BTreeMap<String, f64> {
-        BTreeMap::new()
+    fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
+        errors_against(self.reference, obs)
+    }
+
+    fn error_references(&self, obs: &Observation) -> BTreeMap<String, String> {
+        references_of(self.reference, obs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn runtime(taper: Taper) -> RotorRuntime {
+        let cfg = Rotor {
+            b_x: d_bx(),
+            omega: d_omega(),
+            rho_disc: d_rho(),
+            pressure: d_p(),
+            radii: d_radii(),
+            taper,
+        };
+        RotorRuntime {
+            cfg,
+            centre: [0.5, 0.5],
+            field: UniformField([d_bx(), 0.0]),
+            reference: None,
+        }
+    }
+
+    /// In the taper (r = 0.1075, f = 1/2, ρ = 5.5) Athena++'s `rotor.cpp`
+    /// sets the momentum to `f ρ_disc ω r` (5 ω r, speed 0.909 ω r) and
+    /// Balsara & Spicer the speed to `f ω r₀` (0.05 ω); both agree in the
+    /// disc (`ω r`) and outside (at rest).
+    #[test]
+    fn the_tapers_are_athenas_and_balsara_spicers() {
+        let r = 0.1075;
+        // Points straight above the centre, where v = (−ω_eff r, 0).
+        let at = |t: Taper, r: f64| runtime(t).initial_state(0.5, 0.5 + r);
+        let near = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        for t in [Taper::Momentum, Taper::Velocity] {
+            let s = at(t, 0.05);
+            assert!(
+                near(s.rho, 10.0) && near(s.u, -20.0 * 0.05) && s.v == 0.0,
+                "{s:?}"
+            );
+            let s = at(t, 0.2);
+            assert!(near(s.rho, 1.0) && s.u == 0.0 && s.v == 0.0, "{s:?}");
+        }
+        let m = at(Taper::Momentum, r);
+        assert!(
+            near(m.rho, 5.5) && near(m.rho * m.u, -5.0 * 20.0 * r),
+            "{m:?}"
+        );
+        let v = at(Taper::Velocity, r);
+        assert!(near(v.rho, 5.5) && near(v.u, -0.5 * 20.0 * 0.1), "{v:?}");
     }
 }

@@ -282,6 +282,12 @@ impl Simulation {
         self.problem.errors(&self.observation())
     }
 
+    /// What each of [`Self::problem_errors`] measured against a stored
+    /// solution is measured against.
+    pub fn problem_error_references(&self) -> BTreeMap<String, String> {
+        self.problem.error_references(&self.observation())
+    }
+
     /// The problem's principal error measure (a key of [`Self::problem_errors`]).
     pub fn primary_error(&self) -> Option<&'static str> {
         self.problem.primary_error()

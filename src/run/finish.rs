@@ -244,10 +244,10 @@ fn summarise(
 ) -> Summary {
     let scn = &loaded.scenario;
     let complete = ending.failure.is_none() && ending.halt.is_none();
-    let errors = if complete {
-        sim.problem_errors()
+    let (errors, error_references) = if complete {
+        (sim.problem_errors(), sim.problem_error_references())
     } else {
-        BTreeMap::new()
+        (BTreeMap::new(), BTreeMap::new())
     };
     let warnings = end_warnings(sim, rec, &errors, last_good);
     let step_seconds = rec.step_seconds;
@@ -281,6 +281,7 @@ fn summarise(
         },
         errors,
         primary_error: sim.primary_error().map(String::from),
+        error_references,
         phases: sim.phases,
         energy: {
             let t = totals(sim);

@@ -5,7 +5,6 @@
 use super::output_dir::io_err;
 use crate::cycle::Simulation;
 use crate::error::OutputError;
-use crate::grid::Stagger;
 use crate::output::atomic::write_atomic;
 use crate::output::plot::{field_png, FieldPicture};
 use crate::output::vtk::{image_data, poly_points, FieldData, NamedField, PvdCollection};
@@ -67,16 +66,7 @@ impl CellFields {
             .zip(&by)
             .map(|(a, b)| 0.5 * (a * a + b * b))
             .collect();
-        let nxn = g.x.len(Stagger::Node);
-        let (mut cu, mut cv) = (Vec::with_capacity(nx * ny), Vec::with_capacity(nx * ny));
-        for j in g.y.canonical(Stagger::Cell) {
-            for i in g.x.canonical(Stagger::Cell) {
-                let n = j * nxn + i;
-                let corners = [n, n + 1, n + nxn, n + nxn + 1];
-                cu.push(corners.iter().map(|&c| s.node_u[c]).sum::<f64>() / 4.0);
-                cv.push(corners.iter().map(|&c| s.node_v[c]).sum::<f64>() / 4.0);
-            }
-        }
+        let (cu, cv) = s.cell_velocity(g);
         CellFields {
             nx,
             ny,

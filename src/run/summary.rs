@@ -52,6 +52,11 @@ pub struct Summary {
     /// Which of `errors` is the problem's principal measure (what studies plot).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub primary_error: Option<String>,
+    /// What each error measured against a stored solution is measured
+    /// against (the reference's provenance); errors against an exact
+    /// solution are not listed.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub error_references: BTreeMap<String, String>,
     /// Things to know about this result (e.g. an error measure that could
     /// not be computed).
     pub warnings: Vec<String>,
