@@ -337,3 +337,26 @@ fn orszag_tang_256_completes_with_both_vector_potentials() {
         assert!(magnetic(&s).div_b_max_rel < 1e-12, "{strategy}");
     }
 }
+
+/// Orszag–Tang and the rotor are point-symmetric about the box's centre,
+/// and so is the discrete scheme up to the order of its sums: at 64², with
+/// every magnetic strategy, the density at t = 0.5 (Orszag–Tang) and 0.15
+/// (the rotor) is point-symmetric to under 1e-9 of the mean (measured
+/// 1.3e-13 to 4.0e-13, and 3.8e-11 for the rotor's projection, whose CG
+/// stops at a relative residual of 1e-10). A stencil or a sweep biased to
+/// one side would show at the level of the truncation error, 1e-3 or more.
+#[test]
+fn orszag_tang_and_rotor_keep_their_point_symmetry() {
+    for name in ["orszag_tang.json", "rotor.json"] {
+        for strategy in [
+            "vector_potential_moving_grid",
+            "particle_vector_potential",
+            "projection_poisson",
+            "uncleaned",
+        ] {
+            let s = with_strategy(name, strategy, &["grid.nx=64", "grid.ny=64"]);
+            let asym = error(&s, "density_point_symmetry");
+            assert!(asym < 1e-9, "{name} {strategy}: {asym}");
+        }
+    }
+}

@@ -25,6 +25,26 @@ pub fn density_l1(grid: &Grid, state: &GridState, exact: impl Fn(f64, f64) -> f6
     sum / grid.cells() as f64
 }
 
+/// How far the density is from point symmetry about the box's centre:
+/// `max |ρ(i, j) − ρ(n_x − 1 − i, n_y − 1 − j)|` over the cells, over the
+/// mean density. A problem whose initial state is point-symmetric (scalars
+/// even, velocity odd, B odd or, MHD being unchanged by B → −B, even)
+/// keeps it exactly; the discrete scheme keeps it up to the round-off of
+/// sums taken in another order.
+pub fn density_point_symmetry(grid: &Grid, state: &GridState) -> f64 {
+    let rho = grid.interior(&state.rho);
+    let (nx, ny) = (grid.x.n, grid.y.n);
+    let mean = rho.iter().sum::<f64>() / rho.len() as f64;
+    let mut worst: f64 = 0.0;
+    for j in 0..ny {
+        for i in 0..nx {
+            let d = rho[j * nx + i] - rho[(ny - 1 - j) * nx + (nx - 1 - i)];
+            worst = worst.max(d.abs());
+        }
+    }
+    worst / mean
+}
+
 /// Checks that every named value is finite and positive.
 pub fn require_positive(values: &[(&str, f64)]) -> Result<(), crate::error::ScenarioError> {
     for &(f, v) in values {

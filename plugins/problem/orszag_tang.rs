@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
-use crate::plugins::problem::measures::require_periodic;
+use crate::plugins::problem::measures::{density_point_symmetry, require_periodic};
 use crate::plugins::problem::reference::{
     errors_against, orszag_tang_athena, orszag_tang_own, references_of, Reference,
 };
@@ -106,7 +106,12 @@ impl ProblemRuntime for OtRuntime {
     }
 
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
-        errors_against(self.reference(obs), obs)
+        let mut out = errors_against(self.reference(obs), obs);
+        out.insert(
+            "density_point_symmetry".into(),
+            density_point_symmetry(obs.grid, obs.state),
+        );
+        out
     }
 
     fn error_references(&self, obs: &Observation) -> BTreeMap<String, String> {

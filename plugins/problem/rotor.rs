@@ -16,7 +16,7 @@ use crate::register_plugin;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-use crate::plugins::problem::measures::require_positive;
+use crate::plugins::problem::measures::{density_point_symmetry, require_positive};
 use crate::plugins::problem::reference::{errors_against, references_of, rotor_athena, Reference};
 
 /// `{"type": "rotor", "b_x": 1.4105, "omega": 20, "rho_disc": 10, "pressure": 1}`.
@@ -180,7 +180,12 @@ impl ProblemRuntime for RotorRuntime {
     }
 
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64> {
-        errors_against(self.reference, obs)
+        let mut out = errors_against(self.reference, obs);
+        out.insert(
+            "density_point_symmetry".into(),
+            density_point_symmetry(obs.grid, obs.state),
+        );
+        out
     }
 
     fn error_references(&self, obs: &Observation) -> BTreeMap<String, String> {
