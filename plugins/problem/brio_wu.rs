@@ -170,7 +170,11 @@ impl ProblemRuntime for BrioWuRuntime {
         errors_against(self.reference, obs)
     }
 
-    fn error_references(&self, obs: &Observation) -> BTreeMap<String, String> {
-        references_of(self.reference, obs)
+    fn error_references(
+        &self,
+        obs: &Observation,
+        errors: &BTreeMap<String, f64>,
+    ) -> BTreeMap<String, String> {
+        references_of(self.reference, obs, errors)
     }
 }

@@ -83,12 +83,17 @@ pub trait ProblemRuntime: Send + Sync + Debug {
     /// The problem's own error measures at the end of the run, against its
     /// exact or reference solution (empty when it has none).
     fn errors(&self, obs: &Observation) -> BTreeMap<String, f64>;
-    /// What each of [`errors`](Self::errors) is measured against where that
-    /// is a stored solution rather than an exact one: the error's name and
+    /// What each of `errors` (what [`errors`](Self::errors) returned for
+    /// `obs`) is measured against where that is a stored solution rather
+    /// than an exact one: the error's name and
     /// the reference's provenance (an independent code's run, or a run of
     /// ours, said as such). The run's summary holds it as
     /// `error_references`. The default names none.
-    fn error_references(&self, _obs: &Observation) -> BTreeMap<String, String> {
+    fn error_references(
+        &self,
+        _obs: &Observation,
+        _errors: &BTreeMap<String, f64>,
+    ) -> BTreeMap<String, String> {
         BTreeMap::new()
     }
     /// The measure of [`errors`](Self::errors) that best says how far the run

@@ -114,7 +114,11 @@ impl ProblemRuntime for OtRuntime {
         out
     }
 
-    fn error_references(&self, obs: &Observation) -> BTreeMap<String, String> {
-        references_of(self.reference(obs), obs)
+    fn error_references(
+        &self,
+        obs: &Observation,
+        errors: &BTreeMap<String, f64>,
+    ) -> BTreeMap<String, String> {
+        references_of(self.reference(obs), obs, errors)
     }
 }

@@ -335,11 +335,15 @@ impl Reference {
         out
     }
 
-    /// What each of [`errors`](Self::errors) is measured against.
+    /// This reference's label for each of `errors` that
+    /// [`errors`](Self::errors) measures (`{field}_l1`, `{field}_l1_rel` of
+    /// its fields); a problem's other measures are left out.
     pub fn describe(&self, errors: &BTreeMap<String, f64>) -> BTreeMap<String, String> {
-        errors
-            .keys()
-            .map(|k| (k.clone(), self.label.clone()))
+        self.fields
+            .iter()
+            .flat_map(|(q, _)| [format!("{}_l1", q.name()), format!("{}_l1_rel", q.name())])
+            .filter(|k| errors.contains_key(k))
+            .map(|k| (k, self.label.clone()))
             .collect()
     }
 }
@@ -350,10 +354,16 @@ pub fn errors_against(r: Option<&Reference>, obs: &Observation) -> BTreeMap<Stri
     r.map(|r| r.errors(obs)).unwrap_or_default()
 }
 
-/// What each of [`errors_against`] is measured against: what a problem's
-/// `error_references` returns.
-pub fn references_of(r: Option<&Reference>, obs: &Observation) -> BTreeMap<String, String> {
-    r.map(|r| r.describe(&r.errors(obs))).unwrap_or_default()
+/// What each of the run's `errors` that [`errors_against`] measured is
+/// measured against: what a problem's `error_references` returns.
+pub fn references_of(
+    r: Option<&Reference>,
+    obs: &Observation,
+    errors: &BTreeMap<String, f64>,
+) -> BTreeMap<String, String> {
+    r.filter(|r| r.applies(obs))
+        .map(|r| r.describe(errors))
+        .unwrap_or_default()
 }
 
 fn stored(
@@ -365,17 +375,20 @@ fn stored(
     cell.get_or_init(|| make().unwrap_or_else(|e| panic!("stored reference: {e}")))
 }
 
+/// A file under the repository's root, compiled in: its bytes and its path.
+macro_rules! stored_file {
+    ($path:literal) => {
+        (include_bytes!(concat!("../../", $path)), $path)
+    };
+}
+
 /// Athena++'s Orszag–Tang at t = 0.25 (512² averaged to 256²).
 pub fn orszag_tang_athena() -> &'static Reference {
     static R: OnceLock<Reference> = OnceLock::new();
     stored(&R, || {
-        Reference::athena_blocks(
-            include_bytes!(
-                "../../tests/reference/athena/orszag_tang_t0.25_athena_512_to_256.txt.gz"
-            ),
-            0.25,
-            "tests/reference/athena/orszag_tang_t0.25_athena_512_to_256.txt.gz",
-        )
+        let (gz, path) =
+            stored_file!("tests/reference/athena/orszag_tang_t0.25_athena_512_to_256.txt.gz");
+        Reference::athena_blocks(gz, 0.25, path)
     })
 }
 
@@ -383,10 +396,8 @@ pub fn orszag_tang_athena() -> &'static Reference {
 pub fn orszag_tang_own() -> &'static Reference {
     static R: OnceLock<Reference> = OnceLock::new();
     stored(&R, || {
-        Reference::own_run(
-            include_str!("../../tests/reference/orszag_tang.json"),
-            "tests/reference/orszag_tang.json",
-        )
+        let (json, path) = stored_file!("tests/reference/orszag_tang.json");
+        Reference::own_run(std::str::from_utf8(json).map_err(|e| e.to_string())?, path)
     })
 }
 
@@ -395,11 +406,9 @@ pub fn orszag_tang_own() -> &'static Reference {
 pub fn rotor_athena() -> &'static Reference {
     static R: OnceLock<Reference> = OnceLock::new();
     stored(&R, || {
-        Reference::athena_blocks(
-            include_bytes!("../../tests/reference/athena/rotor_t0.15_athena_512_to_256.txt.gz"),
-            0.15,
-            "tests/reference/athena/rotor_t0.15_athena_512_to_256.txt.gz",
-        )
+        let (gz, path) =
+            stored_file!("tests/reference/athena/rotor_t0.15_athena_512_to_256.txt.gz");
+        Reference::athena_blocks(gz, 0.15, path)
     })
 }
 
@@ -407,10 +416,8 @@ pub fn rotor_athena() -> &'static Reference {
 pub fn brio_wu_athena() -> &'static Reference {
     static R: OnceLock<Reference> = OnceLock::new();
     stored(&R, || {
-        Reference::athena_table(
-            include_bytes!("../../tests/reference/athena/brio_wu_t0.1_athena_4096.tab.gz"),
-            "tests/reference/athena/brio_wu_t0.1_athena_4096.tab.gz",
-        )
+        let (gz, path) = stored_file!("tests/reference/athena/brio_wu_t0.1_athena_4096.tab.gz");
+        Reference::athena_table(gz, path)
     })
 }
 

@@ -188,8 +188,12 @@ impl ProblemRuntime for RotorRuntime {
         out
     }
 
-    fn error_references(&self, obs: &Observation) -> BTreeMap<String, String> {
-        references_of(self.reference, obs)
+    fn error_references(
+        &self,
+        obs: &Observation,
+        errors: &BTreeMap<String, f64>,
+    ) -> BTreeMap<String, String> {
+        references_of(self.reference, obs, errors)
     }
 }
 

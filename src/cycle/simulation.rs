@@ -282,10 +282,13 @@ impl Simulation {
         self.problem.errors(&self.observation())
     }
 
-    /// What each of [`Self::problem_errors`] measured against a stored
-    /// solution is measured against.
-    pub fn problem_error_references(&self) -> BTreeMap<String, String> {
-        self.problem.error_references(&self.observation())
+    /// What each of `errors` (those of [`Self::problem_errors`]) measured
+    /// against a stored solution is measured against.
+    pub fn problem_error_references(
+        &self,
+        errors: &BTreeMap<String, f64>,
+    ) -> BTreeMap<String, String> {
+        self.problem.error_references(&self.observation(), errors)
     }
 
     /// The problem's principal error measure (a key of [`Self::problem_errors`]).

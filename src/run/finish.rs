@@ -244,11 +244,12 @@ fn summarise(
 ) -> Summary {
     let scn = &loaded.scenario;
     let complete = ending.failure.is_none() && ending.halt.is_none();
-    let (errors, error_references) = if complete {
-        (sim.problem_errors(), sim.problem_error_references())
+    let errors = if complete {
+        sim.problem_errors()
     } else {
-        (BTreeMap::new(), BTreeMap::new())
+        BTreeMap::new()
     };
+    let error_references = sim.problem_error_references(&errors);
     let warnings = end_warnings(sim, rec, &errors, last_good);
     let step_seconds = rec.step_seconds;
     Summary {
