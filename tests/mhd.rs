@@ -66,12 +66,33 @@ fn field_loop_keeps_div_b_at_round_off_and_the_energy() {
             s.errors
         );
         // Energy is conserved to truncation error in MHD; the loop is so weak
-        // (magnetic energy 2e-8 of the total) that this is round-off here.
-        assert!(
-            s.conservation.energy_rel < 1e-12,
-            "{strategy}: {:?}",
-            s.conservation
-        );
+        // (magnetic energy 2e-8 of the total) that this is round-off here,
+        // back on the lattice (measured 2.4e-14 and 8.9e-15). The momentum
+        // (|P| = 4.5 of the drift) keeps round-off (measured 1.1e-14 and
+        // 3.6e-15).
+        assert_conserved(&s, strategy, 1e-12, 1e-13);
+    }
+}
+
+/// The field loop between lattice points: at t = 1.00390625 the loop has
+/// moved 128.5 cells in x and 64.25 in y, so no marker or particle sits
+/// where a node started and the field is read off interpolated positions.
+/// Both vector potentials still keep at least 97% of the magnetic energy
+/// (measured 0.980 with the moving grid, 0.9986 with the particle
+/// potential; Athena++ keeps 0.79 by t = 2) and the field's L1 error is
+/// under 8% of its mean (measured 5.3% and 4.4%, against 3.2% and 3.8% at
+/// t = 2, back on the lattice).
+#[test]
+fn field_loop_keeps_its_energy_between_lattice_points() {
+    for strategy in VECTOR_POTENTIALS {
+        let set = format!("magnetic={{\"type\": \"{strategy}\"}}");
+        let s = run_scenario("field_loop.json", &[&set, "time.t_end=1.00390625"]);
+        let ratio = error(&s, "magnetic_energy_ratio");
+        assert!((0.97..=1.0).contains(&ratio), "{strategy}: {ratio}");
+        assert!(error(&s, "b_l1") < 0.08, "{strategy}: {:?}", s.errors);
+        // The magnetic energy interpolation loses here (2% of a field holding
+        // 2e-8 of the total) is the energy error: measured 3.4e-10.
+        assert_conserved(&s, strategy, 1e-9, 1e-13);
     }
 }
 
@@ -90,6 +111,9 @@ fn uncleaned_div_b_grows_where_the_others_do_not() {
         "uncleaned",
     ] {
         let s = with_strategy("orszag_tang.json", strategy, &extra);
+        // Measured 1.6e-2 (moving grid), 6.3e-4 to 8.7e-4 (the others);
+        // momentum 9e-16 in the periodic box.
+        assert_conserved(&s, strategy, 0.03, 1e-13);
         max.push((strategy, magnetic(&s).div_b_max_rel));
     }
     let (vp, pp, proj, unc) = (max[0].1, max[1].1, max[2].1, max[3].1);
@@ -97,6 +121,21 @@ fn uncleaned_div_b_grows_where_the_others_do_not() {
     assert!(proj < 1e-8, "{max:?}");
     assert!(unc > 1e-2, "{max:?}");
     assert!(unc > 1e6 * vp.max(pp).max(proj), "{max:?}");
+}
+
+/// Conservation at the bounds a test states, beside its physics: mass to
+/// round-off (outflow included), the total energy (kinetic + internal +
+/// magnetic, work through open sides included) under `energy` (truncation
+/// error in MHD: the field's energy follows the strategy, not an adjoint of
+/// the Lorentz force), and the momentum under `momentum` (round-off in a
+/// periodic box, and in a flow symmetric about the box's centre whose
+/// open sides push alike on both ends).
+fn assert_conserved(s: &Summary, what: &str, energy: f64, momentum: f64) {
+    let c = &s.conservation;
+    assert!(
+        c.mass_rel < 1e-12 && c.energy_rel < energy && c.momentum_abs < momentum,
+        "{what}: {c:?} (bounds: energy {energy:e}, momentum {momentum:e})"
+    );
 }
 
 fn history_column(dir: &std::path::Path, name: &str) -> Vec<f64> {
@@ -113,7 +152,7 @@ fn history_column(dir: &std::path::Path, name: &str) -> Vec<f64> {
 /// (the projection of a smooth field) and grows more than 100-fold.
 #[test]
 fn uncleaned_div_b_history_grows() {
-    let (_, dir) = run_kept(
+    let (s, dir) = run_kept(
         "orszag_tang.json",
         &[
             "grid.nx=32",
@@ -122,6 +161,7 @@ fn uncleaned_div_b_history_grows() {
             "magnetic.type=uncleaned",
         ],
     );
+    assert_conserved(&s, "uncleaned", 2e-3, 1e-13); // measured 6.3e-4, 9e-16
     let d = history_column(dir.path(), "div_b_max_rel");
     let (first, last) = (d[0], *d.last().unwrap());
     assert!(last > 100.0 * first, "{first} -> {last}");
@@ -131,7 +171,9 @@ fn uncleaned_div_b_history_grows() {
 /// with positive density and pressure for both vector-potential
 /// strategies. The total energy is conserved to truncation error (the
 /// field's energy follows the strategy, not an adjoint of the force): under
-/// 3% (measured 0.3–1.3%).
+/// 3% (measured 1.3% and 0.19% for Orszag–Tang, 0.31% and 0.048% for the
+/// rotor), and the momentum to round-off (measured under 5e-16: the box is
+/// periodic, and the rotor's outflow sides push alike on opposite sides).
 #[test]
 fn orszag_tang_and_rotor_stay_positive() {
     for strategy in VECTOR_POTENTIALS {
@@ -146,11 +188,7 @@ fn orszag_tang_and_rotor_stay_positive() {
                 "{name} {strategy}: {:?}",
                 s.health
             );
-            assert!(
-                s.conservation.energy_rel < 0.03,
-                "{name} {strategy}: {:?}",
-                s.conservation
-            );
+            assert_conserved(&s, &format!("{name} {strategy}"), 0.03, 1e-13);
             assert!(magnetic(&s).div_b_max_rel < 1e-12);
         }
     }
@@ -176,6 +214,17 @@ fn brio_wu_converges_to_athena() {
         .iter()
         .map(|n| run_scenario("brio_wu.json", &[&format!("grid.nx={n}")]))
         .collect();
+    // The open ends push the strip by the stress difference across it,
+    // (Δp_x, Δp_y) = t L_y ([p + B²/2 − B_x²], [−B_x B_y]) from left to
+    // right = 0.1 · 0.015625 · (0.9, −1.5): |ΔP| = 2.733259e-3, measured
+    // to 1e-10 of itself at every resolution. The energy error falls from
+    // 3.7e-3 (128 cells) to 5.8e-4 (512).
+    let push = 0.1 * 0.015625 * (0.9f64).hypot(1.5);
+    for s in &runs {
+        assert_conserved(s, "brio_wu", 8e-3, f64::INFINITY);
+        let m = s.conservation.momentum_abs;
+        assert!((m - push).abs() < 1e-8 * push, "{m} against {push}");
+    }
     for f in fields {
         let e: Vec<f64> = runs.iter().map(|s| error(s, f)).collect();
         assert!(e[1] < 0.7 * e[0] && e[2] < 0.7 * e[1], "{f}: {e:?}");
@@ -203,6 +252,10 @@ fn orszag_tang_converges_to_athena() {
             run_scenario("orszag_tang.json", &[&nx, &ny, "time.t_end=0.25"])
         })
         .collect();
+    for s in &runs {
+        // Measured 1.0e-2 (32²) and 2.7e-3 (64²); momentum 9e-16.
+        assert_conserved(s, "orszag_tang t=0.25", 0.02, 1e-13);
+    }
     for f in [
         "density",
         "pressure",
@@ -223,19 +276,33 @@ fn orszag_tang_converges_to_athena() {
     );
 }
 
-/// A regression check, not a physics bound: the rotor against Athena++ at
-/// t = 0.15 (its taper, 512² averaged to 256²) is far off and does not
-/// converge (density L1 over the mean 22% at 64², 25% at 128² and 256², the
-/// velocity 53%, with both vector potentials alike; the target is
-/// 3%). This holds today's 64² figure against getting worse until the
-/// defect is found.
+/// The rotor converges to Athena++ at 512² with every magnetic strategy:
+/// from 64² to 128² the density error falls to at most 0.8 of itself
+/// (measured 0.63–0.67, order 0.6–0.7, the order Orszag–Tang shows at
+/// 0.78), and at 128² it is under 7% of the mean (measured 5.4–6.1%, so a
+/// broken taper, initial pressure or braking, which left 25%, fails it).
 #[test]
-fn rotor_against_athena_regression() {
-    for strategy in VECTOR_POTENTIALS {
-        let s = with_strategy("rotor.json", strategy, &["grid.nx=64", "grid.ny=64"]);
-        let e = error(&s, "density_l1_rel");
-        assert!(e < 0.25, "{strategy}: {e}");
-        assert!(s.error_references["density_l1"].starts_with("Athena++"));
+fn rotor_converges_to_athena() {
+    for strategy in [
+        "vector_potential_moving_grid",
+        "particle_vector_potential",
+        "projection_poisson",
+        "uncleaned",
+    ] {
+        let e: Vec<f64> = [64, 128]
+            .iter()
+            .map(|n| {
+                let (nx, ny) = (format!("grid.nx={n}"), format!("grid.ny={n}"));
+                let s = with_strategy("rotor.json", strategy, &[&nx, &ny]);
+                assert!(s.error_references["density_l1"].starts_with("Athena++"));
+                // Energy measured 3.3e-4 to 6.7e-3; momentum round-off
+                // (the disc is point-symmetric), 1.0e-12 for the projection,
+                // whose CG stops at a relative residual of 1e-10.
+                assert_conserved(&s, &format!("rotor {strategy} {n}"), 0.015, 1e-11);
+                error(&s, "density_l1_rel")
+            })
+            .collect();
+        assert!(e[1] < 0.8 * e[0] && e[1] < 0.07, "{strategy}: {e:?}");
     }
 }
 
@@ -250,7 +317,11 @@ fn linear_waves_converge() {
             .iter()
             .map(|&n| {
                 let (nx, ny) = (format!("grid.nx={}", 2 * n), format!("grid.ny={n}"));
-                error(&run_scenario(name, &[&nx, &ny]), "rms_l1")
+                let s = run_scenario(name, &[&nx, &ny]);
+                // Amplitude 1e-6: energy and momentum at round-off
+                // (measured 6e-14 and 3e-17).
+                assert_conserved(&s, name, 1e-12, 1e-15);
+                error(&s, "rms_l1")
             })
             .collect();
         for w in e.windows(2) {
@@ -273,7 +344,11 @@ fn magnetic_tension_slows_and_stops_kelvin_helmholtz() {
         let mut o = vec![bx.as_str()];
         o.extend_from_slice(&res);
         o.extend_from_slice(extra);
-        run_scenario("mhd_kelvin_helmholtz.json", &o)
+        let s = run_scenario("mhd_kelvin_helmholtz.json", &o);
+        // Measured 1.4e-4 (b_x = 0.3), 7e-7 (0.7), round-off without a
+        // field; momentum 4e-16 (periodic in x, walls pushing alike).
+        assert_conserved(&s, &format!("mhd_kelvin_helmholtz b_x = {b}"), 5e-4, 1e-13);
+        s
     };
     let hydro = error(
         &run(
@@ -311,6 +386,10 @@ fn orszag_tang_converges_to_the_reference() {
             run_scenario("orszag_tang.json", &[&nx, &ny])
         })
         .collect();
+    for s in &runs {
+        // Measured 3.0e-2 (32²) and 1.3e-2 (64²); momentum 9e-16.
+        assert_conserved(s, "orszag_tang t=0.5", 0.06, 1e-13);
+    }
     let e: Vec<f64> = runs.iter().map(|s| error(s, "density_l1")).collect();
     let source = &runs[1].error_references["density_l1"];
     assert!(source.contains("our own run"), "{source}");
@@ -335,6 +414,8 @@ fn orszag_tang_256_completes_with_both_vector_potentials() {
         );
         assert!(error(&s, "density_l1") < 1e-2, "{strategy}: {:?}", s.errors);
         assert!(magnetic(&s).div_b_max_rel < 1e-12, "{strategy}");
+        // Measured 4.0e-3 and 1.8e-3; momentum 4e-17.
+        assert_conserved(&s, &format!("orszag_tang 256 {strategy}"), 0.01, 1e-13);
     }
 }
 
@@ -355,6 +436,9 @@ fn orszag_tang_and_rotor_keep_their_point_symmetry() {
             "uncleaned",
         ] {
             let s = with_strategy(name, strategy, &["grid.nx=64", "grid.ny=64"]);
+            // Energy measured 4.8e-4 to 1.3e-2, momentum under 1e-15
+            // (2.9e-13 for the rotor's projection).
+            assert_conserved(&s, &format!("{name} {strategy} 64"), 0.03, 1e-11);
             let asym = error(&s, "density_point_symmetry");
             assert!(asym < 1e-9, "{name} {strategy}: {asym}");
         }

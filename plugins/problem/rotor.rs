@@ -1,8 +1,8 @@
 //! Magnetic rotor (Balsara & Spicer 1999): a dense disc spinning in a
 //! uniform field launches torsional Alfvén waves and is braked by them. A
 //! test of strong magnetic forces and rotation with no closed form: with
-//! Athena++'s set-up (its taper, the default parameters, γ = 1.4, the unit
-//! box) the errors of density, pressure, velocity and B at t = 0.15 are
+//! Athena++'s set-up (its taper, its initial pressure, the default
+//! parameters, γ = 1.4, the unit box) the errors of density, pressure, velocity and B at t = 0.15 are
 //! measured against Athena++ at 512² averaged to 256² (see
 //! [`crate::plugins::problem::reference`]); otherwise the run reports its
 //! health and conservation only.
@@ -42,6 +42,23 @@ pub struct Rotor {
     /// with `f = (r₁ − r)/(r₁ − r₀)` and `ρ = 1 + (ρ_disc − 1) f` either way.
     #[serde(default)]
     pub taper: Taper,
+    /// The gas pressure the disc starts with.
+    #[serde(default)]
+    pub initial_pressure: InitialPressure,
+}
+
+/// The rotor's initial gas pressure.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitialPressure {
+    /// `p` everywhere (Balsara & Spicer 1999, Tóth 2000).
+    #[default]
+    Uniform,
+    /// Athena++'s `rotor.cpp`, which sets the total energy to `p/(γ − 1) +
+    /// B²/2 + ρv²`: the kinetic energy without its ½, so the gas holds
+    /// `ρv²/2` more internal energy and starts at `p + (γ − 1) ρv²/2` (9 at
+    /// the disc's rim with the default parameters, 1 outside).
+    Athena,
 }
 
 /// The rotor's taper between the disc and the ambient gas.
@@ -111,6 +128,7 @@ impl Problem for Rotor {
         // Athena++'s set-up, to the digits a scenario file writes.
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
         let athenas = self.taper == Taper::Momentum
+            && self.initial_pressure == InitialPressure::Athena
             && close(self.b_x, d_bx())
             && close(self.omega, d_omega())
             && close(self.rho_disc, d_rho())
@@ -122,6 +140,7 @@ impl Problem for Rotor {
             cfg: self.clone(),
             centre,
             field: UniformField([self.b_x, 0.0]),
+            gamma: ctx.gamma,
             reference: athenas.then(rotor_athena),
         }))
     }
@@ -130,7 +149,7 @@ impl Problem for Rotor {
 register_plugin!(
     Problem,
     "rotor",
-    "magnetic rotor (Balsara & Spicer): dense spinning disc in a uniform field; errors against Athena++ at t = 0.15 with its taper",
+    "magnetic rotor (Balsara & Spicer): dense spinning disc in a uniform field; errors against Athena++ at t = 0.15 with its taper and initial pressure",
     r#"{"type": "rotor", "b_x": 1.4104739588693906, "omega": 20.0, "rho_disc": 10.0, "pressure": 1.0}"#
 );
 
@@ -139,6 +158,8 @@ struct RotorRuntime {
     cfg: Rotor,
     centre: [f64; 2],
     field: UniformField,
+    /// Ratio of specific heats, for Athena++'s initial pressure.
+    gamma: f64,
     /// Athena++'s solution, for Athena++'s set-up.
     reference: Option<&'static Reference>,
 }
@@ -167,12 +188,13 @@ impl ProblemRuntime for RotorRuntime {
         } else {
             (1.0, 0.0, 0.0)
         };
-        FluidState {
-            rho,
-            u,
-            v,
-            p: self.cfg.pressure,
-        }
+        let p = match self.cfg.initial_pressure {
+            InitialPressure::Uniform => self.cfg.pressure,
+            InitialPressure::Athena => {
+                self.cfg.pressure + (self.gamma - 1.0) * 0.5 * rho * (u * u + v * v)
+            }
+        };
+        FluidState { rho, u, v, p }
     }
 
     fn magnetic(&self) -> Option<&dyn InitialField> {
@@ -201,7 +223,7 @@ impl ProblemRuntime for RotorRuntime {
 mod tests {
     use super::*;
 
-    fn runtime(taper: Taper) -> RotorRuntime {
+    fn runtime_with(taper: Taper, initial_pressure: InitialPressure) -> RotorRuntime {
         let cfg = Rotor {
             b_x: d_bx(),
             omega: d_omega(),
@@ -209,13 +231,35 @@ mod tests {
             pressure: d_p(),
             radii: d_radii(),
             taper,
+            initial_pressure,
         };
         RotorRuntime {
             cfg,
             centre: [0.5, 0.5],
             field: UniformField([d_bx(), 0.0]),
+            gamma: 1.4,
             reference: None,
         }
+    }
+
+    fn runtime(taper: Taper) -> RotorRuntime {
+        runtime_with(taper, InitialPressure::Uniform)
+    }
+
+    /// Athena++'s initial total energy, `p/(γ − 1) + B²/2 + ρv²`, is ours
+    /// with its pressure: at r = 0.05 in the disc (ρ = 10, |v| = 1) the gas
+    /// starts at p = 1 + 0.4 · 5 = 3, at rest outside at p = 1, and the
+    /// uniform set-up has p = 1 everywhere.
+    #[test]
+    fn athenas_initial_pressure_holds_the_kinetic_energy_twice() {
+        let rt = runtime_with(Taper::Momentum, InitialPressure::Athena);
+        let s = rt.initial_state(0.5, 0.55);
+        let kinetic = 0.5 * s.rho * (s.u * s.u + s.v * s.v);
+        let athena_total = 1.0 / 0.4 + s.rho * (s.u * s.u + s.v * s.v);
+        assert!((s.p - 3.0).abs() < 1e-12, "{s:?}");
+        assert!((s.p / 0.4 + kinetic - athena_total).abs() < 1e-12);
+        assert_eq!(rt.initial_state(0.5, 0.8).p, 1.0);
+        assert_eq!(runtime(Taper::Momentum).initial_state(0.5, 0.55).p, 1.0);
     }
 
     /// In the taper (r = 0.1075, f = 1/2, ρ = 5.5) Athena++'s `rotor.cpp`
