@@ -309,11 +309,16 @@ fn rotor_converges_to_athena() {
 /// Linear fast and slow waves: the RMS L1 error after one period falls with
 /// resolution at an order of at least 1.2 (measured 1.4–1.9 for the fast
 /// wave: the kernel projection is second order, the explicit cycle first
-/// order in time with Δt ∝ Δx, docs/mhd.md).
+/// order in time with Δt ∝ Δx, docs/mhd.md). The phase speed, measured from
+/// the density's phase after the period, converges to the dispersion
+/// relation's at an order of at least 1.5 (measured: the fast wave lags by
+/// 18.5%, 5.6%, 1.65% at 16×8, 32×16, 64×32, orders 1.7 and 1.8; the slow
+/// by 19.2%, 5.2%, 1.34%, order 1.9 and 2.0), under 2.5% at 64×32, and the
+/// amplitude kept is within 2% of 1 there (measured 0.9875 and 0.9871).
 #[test]
 fn linear_waves_converge() {
     for name in ["linear_wave.json", "linear_wave_slow.json"] {
-        let e: Vec<f64> = [8, 16, 32]
+        let runs: Vec<_> = [8, 16, 32]
             .iter()
             .map(|&n| {
                 let (nx, ny) = (format!("grid.nx={}", 2 * n), format!("grid.ny={n}"));
@@ -321,13 +326,25 @@ fn linear_waves_converge() {
                 // Amplitude 1e-6: energy and momentum at round-off
                 // (measured 6e-14 and 3e-17).
                 assert_conserved(&s, name, 1e-12, 1e-15);
-                error(&s, "rms_l1")
+                s
             })
+            .collect();
+        let e: Vec<f64> = runs.iter().map(|s| error(s, "rms_l1")).collect();
+        let lag: Vec<f64> = runs
+            .iter()
+            .map(|s| error(s, "phase_speed_rel_error").abs())
             .collect();
         for w in e.windows(2) {
             let order = (w[0] / w[1]).log2();
             assert!(order > 1.2, "{name}: errors {e:?}");
         }
+        for w in lag.windows(2) {
+            let order = (w[0] / w[1]).log2();
+            assert!(order > 1.5, "{name}: phase speed errors {lag:?}");
+        }
+        assert!(lag[2] < 0.025, "{name}: phase speed errors {lag:?}");
+        let kept = error(&runs[2], "amplitude_ratio");
+        assert!((0.98..=1.0).contains(&kept), "{name}: amplitude {kept}");
     }
 }
 

@@ -72,21 +72,32 @@ pub struct ExplicitLagrangian {
     pub node_mass_floor: f64,
 }
 
-/// Coefficients of the compression-only artificial viscosity.
+/// Coefficients of the compression-only artificial viscosity; either may be
+/// given alone (`--set grid_solver.viscosity.linear=0.5`), the other keeps
+/// its default.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Viscosity {
-    /// Linear coefficient `c₁` (multiplies the sound speed).
+    /// Linear coefficient `c₁` (multiplies the sound speed; default 0.2).
+    #[serde(default = "d_linear")]
     pub linear: f64,
-    /// Quadratic coefficient `c₂` (von Neumann–Richtmyer).
+    /// Quadratic coefficient `c₂` (von Neumann–Richtmyer; default 1).
+    #[serde(default = "d_quadratic")]
     pub quadratic: f64,
+}
+
+fn d_linear() -> f64 {
+    0.2
+}
+fn d_quadratic() -> f64 {
+    1.0
 }
 
 impl Default for Viscosity {
     fn default() -> Self {
         Viscosity {
-            linear: 0.2,
-            quadratic: 1.0,
+            linear: d_linear(),
+            quadratic: d_quadratic(),
         }
     }
 }
@@ -904,6 +915,18 @@ impl CellWork<'_> {
 mod tests {
     use super::*;
     use crate::grid::{Axis, Boundary};
+
+    /// One viscosity coefficient may be given alone; the other keeps its
+    /// default.
+    #[test]
+    fn one_viscosity_coefficient_keeps_the_other_default() {
+        let s: ExplicitLagrangian =
+            serde_json::from_str(r#"{"viscosity": {"linear": 0.5}}"#).unwrap();
+        assert_eq!((s.viscosity.linear, s.viscosity.quadratic), (0.5, 1.0));
+        let s: ExplicitLagrangian =
+            serde_json::from_str(r#"{"viscosity": {"quadratic": 2.0}}"#).unwrap();
+        assert_eq!((s.viscosity.linear, s.viscosity.quadratic), (0.2, 2.0));
+    }
 
     /// Σ_n w_n ΔV u_n·(G p)_n = −ΔV Σ_c p_c (D u)_c for arbitrary fields: the
     /// discrete adjointness that makes the update energy-consistent, on

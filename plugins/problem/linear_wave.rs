@@ -14,6 +14,11 @@
 //! its four nodes), and `rms_l1_rel = rms_l1 / amplitude`. The stored grid
 //! state is the kernel projection of the particles, so its smoothing (second
 //! order) is part of the error.
+//!
+//! The wave itself is measured from the cell density: `phase_speed` from
+//! the phase it has reached (against `phase_speed_theory`, the dispersion
+//! relation's, and `phase_speed_rel_error`), and `amplitude_ratio`, the
+//! amplitude left over the initial one (the damping).
 
 use crate::error::ScenarioError;
 use crate::grid::Stagger;
@@ -87,6 +92,13 @@ struct Mode {
 #[typetag::serde(name = "linear_wave")]
 impl Problem for LinearWave {
     fn build(&self, ctx: &BuildContext) -> Result<Box<dyn ProblemRuntime>, ScenarioError> {
+        Ok(Box::new(self.runtime(ctx)?))
+    }
+}
+
+impl LinearWave {
+    /// The wave's mode and background on the context's grid.
+    fn runtime(&self, ctx: &BuildContext) -> Result<WaveRuntime, ScenarioError> {
         require_periodic(ctx.grid, "the wave crosses the box")?;
         let p = self.pressure.unwrap_or(1.0 / ctx.gamma);
         require_positive(&[
@@ -138,13 +150,13 @@ impl Problem for LinearWave {
             db_perp,
             dp: a2,
         };
-        Ok(Box::new(WaveRuntime {
+        Ok(WaveRuntime {
             cfg: self.clone(),
             p,
             gamma: ctx.gamma,
             mode,
             lo: [g.x.lo, g.y.lo],
-        }))
+        })
     }
 }
 
@@ -271,11 +283,102 @@ impl ProblemRuntime for WaveRuntime {
         });
         let n = g.cells() as f64;
         let rms = l1.iter().map(|v| (v / n).powi(2)).sum::<f64>().sqrt();
-        let m = &self.mode;
-        BTreeMap::from([
+        let mut out = BTreeMap::from([
             ("rms_l1".to_string(), rms),
             ("rms_l1_rel".to_string(), rms / self.cfg.amplitude),
-            ("phase_speed".to_string(), m.speed),
-        ])
+            ("phase_speed_theory".to_string(), self.mode.speed),
+        ]);
+        let (speed, amplitude) = self.measured_wave(obs);
+        out.insert("amplitude_ratio".to_string(), amplitude);
+        if let Some(c) = speed {
+            out.insert("phase_speed".to_string(), c);
+            out.insert(
+                "phase_speed_rel_error".to_string(),
+                c / self.mode.speed - 1.0,
+            );
+        }
+        out
+    }
+}
+
+impl WaveRuntime {
+    /// The wave the grid holds, measured from its density: the perturbation
+    /// `ρ − ρ̄` projected on `cos θ` and `sin θ` (`θ = k·(x − x₀)`, whose
+    /// cell sums are orthogonal on the periodic grid), `a cos θ + b sin θ =
+    /// A cos(θ − φ)`. Returns the phase speed `(ωt + δ)/(|k| t)`, with `δ`
+    /// the phase `φ` has run ahead of the exact `ωt` (wrapped into
+    /// `(−π, π]`, so it is the speed only while the wave is less than half a
+    /// wavelength off; none at t = 0), and the amplitude `A` over the
+    /// initial one.
+    fn measured_wave(&self, obs: &Observation) -> (Option<f64>, f64) {
+        let (g, s, t) = (obs.grid, obs.state, obs.time);
+        let n = g.cells() as f64;
+        let mut mean = 0.0;
+        for_each_cell(g, |_, _, k| mean += s.rho[k]);
+        mean /= n;
+        let (mut a, mut b) = (0.0, 0.0);
+        for_each_cell(g, |x, y, k| {
+            let theta = self.phase(x, y, 0.0);
+            a += (s.rho[k] - mean) * theta.cos();
+            b += (s.rho[k] - mean) * theta.sin();
+        });
+        let (a, b) = (2.0 * a / n, 2.0 * b / n);
+        let amplitude = a.hypot(b) / self.cfg.amplitude;
+        let m = &self.mode;
+        let speed = (t > 0.0).then(|| {
+            let exact = m.omega * t;
+            let ahead = (b.atan2(a) - exact + PI).rem_euclid(2.0 * PI) - PI;
+            (exact + ahead) / (m.k[0].hypot(m.k[1]) * t)
+        });
+        (speed, amplitude)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::{Axis, Boundary, Grid};
+    use crate::particles::Particles;
+    use crate::state::GridState;
+
+    /// The measured wave is the one the grid holds: a density set to the
+    /// exact fast wave at time `t + τ` (the wave a run at its speed would
+    /// reach later, and at `0.9` of its amplitude) gives, read at `t`, the
+    /// phase speed `c (t + τ)/t` and the amplitude 0.9, to round-off.
+    #[test]
+    fn phase_speed_and_amplitude_come_from_the_density() {
+        let p = Boundary::Periodic;
+        let grid = Grid::new(Axis::new(32, 0.0, 2.0, p, p), Axis::new(16, 0.0, 1.0, p, p));
+        let ctx = BuildContext {
+            grid: &grid,
+            gamma: 5.0 / 3.0,
+            particles_per_cell: 4,
+            t_end: 1.0,
+        };
+        let wave: LinearWave =
+            serde_json::from_str(r#"{"wave": "fast", "amplitude": 1e-6}"#).unwrap();
+        let rt = wave.runtime(&ctx).unwrap();
+        let (t, tau) = (0.4, 0.03);
+        let mut state = GridState::new(&grid, false, true);
+        for_each_cell(&grid, |x, y, k| {
+            let e = rt.exact(x, y, t + tau);
+            state.rho[k] = 1.0 + 0.9 * (e.rho - 1.0);
+        });
+        let particles = Particles::default();
+        let obs = Observation {
+            time: t,
+            step: 1,
+            grid: &grid,
+            state: &state,
+            particles: &particles,
+            gamma: 5.0 / 3.0,
+        };
+        let (speed, amplitude) = rt.measured_wave(&obs);
+        let want = rt.mode.speed * (t + tau) / t;
+        assert!(
+            (speed.unwrap() / want - 1.0).abs() < 1e-12,
+            "{speed:?} {want}"
+        );
+        assert!((amplitude - 0.9).abs() < 1e-9, "{amplitude}");
     }
 }
