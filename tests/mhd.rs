@@ -237,6 +237,21 @@ fn brio_wu_converges_to_athena() {
     assert!(error(&runs[1], "density_l1") < 1e-2, "{:?}", runs[1].errors);
 }
 
+/// Brio–Wu's strip keeps 4 cells across at every resolution, so at 1024
+/// cells they are 4 Δx tall. The moving grid measures its markers'
+/// distortion in cell coordinates, where an undeformed tall cell is the unit
+/// square, not a stretched one: the run never remaps (measured 0; one
+/// measured in units of Δx sees an edge of 4 cells at once and remaps every
+/// step, diffusing A_z each time: 1672 remaps, density L1 5.25e-3), and its
+/// density error against Athena++ is under 4.6e-3 (measured 4.07e-3).
+#[test]
+fn brio_wu_tall_cells_are_not_stretched() {
+    let s = run_scenario("brio_wu.json", &["grid.nx=1024"]);
+    let remaps = magnetic(&s).counters["remaps"];
+    assert_eq!(remaps, 0.0, "{remaps} remaps at 1024 cells");
+    assert!(error(&s, "density_l1") < 4.6e-3, "{:?}", s.errors);
+}
+
 /// Orszag–Tang at t = 0.25 converges to Athena++ (512² averaged to 256²):
 /// from 32² to 64² each field's L1 over its mean falls by at least 0.7
 /// (measured 0.52–0.60 for density, pressure, velocity and B), and the 64²

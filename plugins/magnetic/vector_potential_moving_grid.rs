@@ -14,9 +14,11 @@
 //!   angle whose sine falls below `remap.min_sine` (default 0.2, about 11.5°),
 //!   an edge longer than `remap.max_stretch` cells (default 4), a corner
 //!   area `|e₁ × e₂|` below `remap.min_area` of a cell (default 0.1), a fold,
-//!   or every `remap.every` steps if set. Each remap costs one interpolation's
-//!   diffusion (a translation or rotation never triggers one); they are
-//!   counted in `summary.json` (`magnetic.remaps`).
+//!   or every `remap.every` steps if set, all measured in cell coordinates
+//!   (x in units of Δx, y of Δy), so that an undeformed cell of any aspect
+//!   ratio is the unit square. Each remap costs one interpolation's
+//!   diffusion (a translation never triggers one, nor a rotation of square
+//!   cells); they are counted in `summary.json` (`magnetic.remaps`).
 //! - The mean field is explicit: markers keep the whole `A_z`; the periodic
 //!   part `Ā_z = A_z − B̄_x y + B̄_y x` is formed from their current positions,
 //!   so a periodic box can hold a uniform field.
@@ -54,7 +56,9 @@ pub struct Remap {
     /// Remap when the sine of a corner angle of any quadrilateral falls below this (0: only on a fold).
     #[serde(default = "default_min_sine")]
     pub min_sine: f64,
-    /// Remap when any edge grows longer than this many cells.
+    /// Remap when any edge grows longer than this many cells (an edge along
+    /// x in units of Δx, along y of Δy: this many times its length at the
+    /// last reset).
     #[serde(default = "default_max_stretch")]
     pub max_stretch: f64,
     /// Remap when any quadrilateral's smallest corner area `|e₁ × e₂|`
@@ -591,8 +595,12 @@ fn interpolate(
     Ok(longest)
 }
 
-/// Smallest corner sine, longest edge (in cells) and smallest corner area
-/// (in cells) over all quadrilaterals; a fold gives a sine ≤ 0.
+/// Smallest corner sine, longest edge and smallest corner area over all
+/// quadrilaterals, measured in the fixed grid's cell coordinates (x in units
+/// of Δx, y of Δy), where every undeformed cell is the unit square: so the
+/// measures are the deformation since the last reset whatever the cells'
+/// aspect ratio (an edge of 1, a sine of 1, an area of 1 at a reset); a
+/// fold gives a sine ≤ 0.
 ///
 /// Each quadrilateral's edges are the bottom and top edges of its row and
 /// the sides it shares with its neighbours: a row computes one side per
@@ -602,15 +610,14 @@ fn interpolate(
 /// difference can change its sign, which no comparison sees). The corner
 /// area divides by the cell area once, at the end: the division is monotonic,
 /// so the smallest quotient is the quotient of the smallest cross product.
-fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
+fn distortion(m: &Markers) -> (f64, f64, f64) {
     let (ax, ay) = (m.ax, m.ay);
-    // Edges are measured in units of `d`: about one, so the plain square
-    // root below neither overflows nor underflows, whatever the units.
-    let s = 1.0 / d;
-    let cell = ax.d * s * (ay.d * s);
+    // Edges in cells are about one, so the plain square root below neither
+    // overflows nor underflows, whatever the units.
+    let (sx, sy) = (1.0 / ax.d, 1.0 / ay.d);
     // The edge from p to n, in cells, and its length.
     let edge = |p: (f64, f64), n: (f64, f64)| {
-        let e = ((n.0 - p.0) * s, (n.1 - p.1) * s);
+        let e = ((n.0 - p.0) * sx, (n.1 - p.1) * sy);
         (e, (e.0 * e.0 + e.1 * e.1).sqrt())
     };
     let neg = |((x, y), l): ((f64, f64), f64)| ((-x, -y), l);
@@ -666,7 +673,7 @@ fn distortion(m: &Markers, d: f64) -> (f64, f64, f64) {
             || (1.0, 0.0, f64::INFINITY),
             |a, b| (a.0.min(b.0), a.1.max(b.1), a.2.min(b.2)),
         );
-    (smin, lmax, cmin / cell)
+    (smin, lmax, cmin)
 }
 
 #[derive(Debug)]
@@ -764,7 +771,7 @@ impl MagneticRuntime for MovingRuntime {
         m.x.par_iter_mut().zip(&*vx).for_each(|(x, v)| *x += dt * v);
         m.y.par_iter_mut().zip(&*vy).for_each(|(y, v)| *y += dt * v);
         self.steps_since_remap += 1;
-        let (sine, stretch, area) = distortion(m, grid.x.d.min(grid.y.d));
+        let (sine, stretch, area) = distortion(m);
         let r = self.remap;
         let due = r.every.is_some_and(|e| self.steps_since_remap >= e);
         if sine <= 0.0 || sine < r.min_sine || stretch > r.max_stretch || area < r.min_area || due {
@@ -916,16 +923,33 @@ mod tests {
             Axis::new(8, 0.0, 1.0, Boundary::Wall, Boundary::Wall),
         );
         let mut m = Markers::at_nodes(&grid, |_, _| 0.0);
-        let (s, l, a) = distortion(&m, grid.x.d);
+        let (s, l, a) = distortion(&m);
         assert!((s - 1.0).abs() < 1e-12 && (l - 1.0).abs() < 1e-12 && (a - 1.0).abs() < 1e-12);
         // Shear x += 3y: corner sine 1/√10.
         for k in 0..m.x.len() {
             m.x[k] += 3.0 * m.y[k];
         }
-        let (s, _, _) = distortion(&m, grid.x.d);
+        let (s, _, _) = distortion(&m);
         assert!((s - 1.0 / 10f64.sqrt()).abs() < 1e-9, "{s}");
         m.x[9] += 2.0 * grid.x.d; // folds its quadrilaterals
-        assert!(distortion(&m, grid.x.d).0 <= 0.0);
+        assert!(distortion(&m).0 <= 0.0);
+        // Undeformed cells of any aspect ratio measure as the unit square
+        // (Brio–Wu's strip at 1024 × 4 has cells 4 Δx tall), and a stretch
+        // along y is in units of Δy.
+        for (nx, ny) in [(64, 4), (4, 64)] {
+            let grid = Grid::new(
+                Axis::new(nx, 0.0, 1.0, Boundary::Wall, Boundary::Wall),
+                Axis::new(ny, 0.0, 1.0 / 16.0, Boundary::Wall, Boundary::Wall),
+            );
+            let mut m = Markers::at_nodes(&grid, |_, _| 0.0);
+            let (s, l, a) = distortion(&m);
+            assert!((s - 1.0).abs() < 1e-12 && (l - 1.0).abs() < 1e-12 && (a - 1.0).abs() < 1e-12);
+            for k in 0..m.y.len() {
+                m.y[k] *= 3.0;
+            }
+            let (s, l, a) = distortion(&m);
+            assert!((s - 1.0).abs() < 1e-12 && (l - 3.0).abs() < 1e-12 && (a - 3.0).abs() < 1e-12);
+        }
         // The measures are in cells: the same in any units, even where the
         // squared lengths would underflow or overflow.
         for scale in [1e-200, 1e200] {
@@ -934,7 +958,7 @@ mod tests {
                 Axis::new(8, 0.0, scale, Boundary::Wall, Boundary::Wall),
             );
             let m = Markers::at_nodes(&grid, |_, _| 0.0);
-            let (s, l, a) = distortion(&m, grid.x.d);
+            let (s, l, a) = distortion(&m);
             assert!((s - 1.0).abs() < 1e-12 && (l - 1.0).abs() < 1e-12 && (a - 1.0).abs() < 1e-12);
         }
     }
@@ -1077,8 +1101,7 @@ mod tests {
                     m.x[k] += 0.37 + amp * grid.x.d * rng.gen_range(-1.0..1.0);
                     m.y[k] += -0.21 * m.x[k] + amp * grid.y.d * rng.gen_range(-1.0..1.0);
                 }
-                let d = grid.x.d.min(grid.y.d);
-                let (got, want) = (distortion(&m, d), distortion_per_quad(&m, d));
+                let (got, want) = (distortion(&m), distortion_per_quad(&m));
                 assert_eq!(got, want, "{bx:?} {by:?} amplitude {amp}");
                 if amp == 0.9 {
                     assert!(got.0 <= 0.0, "noise of 0.9 cells folds some quadrilateral");
@@ -1089,12 +1112,9 @@ mod tests {
 
     /// The distortion measures computed quadrilateral by quadrilateral, as
     /// the reference: four edges and four quotients per quadrilateral.
-    fn distortion_per_quad(m: &Markers, d: f64) -> (f64, f64, f64) {
+    fn distortion_per_quad(m: &Markers) -> (f64, f64, f64) {
         let (ax, ay) = (m.ax, m.ay);
-        // Edges are measured in units of `d`: about one, so the plain square
-        // root below neither overflows nor underflows, whatever the units.
-        let s = 1.0 / d;
-        let cell = ax.d * s * (ay.d * s);
+        let (sx, sy) = (1.0 / ax.d, 1.0 / ay.d);
         (0..ay.quads())
             .into_par_iter()
             .map(|b| {
@@ -1105,7 +1125,7 @@ mod tests {
                     // between edges c and c - 1 (the reverse of edge c - 1).
                     let e: [(f64, f64); 4] = std::array::from_fn(|c| {
                         let (p, n) = (q[c], q[(c + 1) % 4]);
-                        ((n.0 - p.0) * s, (n.1 - p.1) * s)
+                        ((n.0 - p.0) * sx, (n.1 - p.1) * sy)
                     });
                     let len = e.map(|(x, y)| (x * x + y * y).sqrt());
                     for c in 0..4 {
@@ -1120,7 +1140,7 @@ mod tests {
                             -1.0
                         });
                         lmax = lmax.max(l1);
-                        amin = amin.min(cross / cell);
+                        amin = amin.min(cross);
                     }
                 }
                 (smin, lmax, amin)
