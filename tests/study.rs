@@ -418,6 +418,7 @@ fn shipped_studies_plan() {
         "volume_evolution",
         "kernel_order",
         "particles_per_cell",
+        "shock_accuracy",
     ] {
         assert!(
             names.iter().any(|n| n == want),
