@@ -72,9 +72,9 @@ pub struct ExplicitLagrangian {
     pub node_mass_floor: f64,
 }
 
-/// Coefficients of the compression-only artificial viscosity; either may be
-/// given alone (`--set grid_solver.viscosity.linear=0.5`), the other keeps
-/// its default.
+/// Coefficients of the compression-only artificial viscosity; each may be
+/// given alone (`--set grid_solver.viscosity.linear=0.5`), the others keep
+/// their defaults.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Viscosity {
@@ -84,6 +84,26 @@ pub struct Viscosity {
     /// Quadratic coefficient `c₂` (von Neumann–Richtmyer; default 1).
     #[serde(default = "d_quadratic")]
     pub quadratic: f64,
+    /// Whether `q` is limited where the compression is smooth.
+    #[serde(default)]
+    pub limiter: ViscosityLimiter,
+}
+
+/// How the viscosity tells a shock from a smooth compression.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ViscosityLimiter {
+    /// Every compressing cell gets the whole `q` (default).
+    #[default]
+    None,
+    /// Christensen's monotonic limiter (1990), per axis: with `r∓` the
+    /// divergence of the cell's neighbours below and above over its own,
+    /// `ψ = max(0, min(1, (r⁻ + r⁺)/2, 2r⁻, 2r⁺))`, the smaller of the two
+    /// axes' ψ kept, and `q` (and its part of the signal speed) scaled by
+    /// `1 − ψ`. A compression that varies smoothly over the cells (`r ≈ 1`)
+    /// loses its viscosity; a shock, whose neighbours compress much less
+    /// or not at all (`r ≈ 0`), keeps it.
+    Christensen,
 }
 
 fn d_linear() -> f64 {
@@ -98,6 +118,7 @@ impl Default for Viscosity {
         Viscosity {
             linear: d_linear(),
             quadratic: d_quadratic(),
+            limiter: ViscosityLimiter::None,
         }
     }
 }
@@ -156,6 +177,10 @@ impl ExplicitLagrangian {
             ptot: ctx.grid.field(Stagger::Cell),
             pcell: ctx.grid.field(Stagger::Cell),
             div: ctx.grid.field(Stagger::Cell),
+            div_ahead: match self.viscosity.limiter {
+                ViscosityLimiter::None => Vec::new(),
+                ViscosityLimiter::Christensen => ctx.grid.field(Stagger::Cell),
+            },
             speed: ctx.grid.field(Stagger::Node),
             turned: ctx.grid.field(Stagger::Cell),
             redone: ctx.grid.field(Stagger::Node),
@@ -189,6 +214,9 @@ struct ExplicitRuntime {
     pcell: Vec<f64>,
     /// `∇·uⁿ` per cell.
     div: Vec<f64>,
+    /// `∇·uⁿ` per cell with its ghosts, computed before the viscosity for
+    /// the limiter to read the neighbours' (empty without a limiter).
+    div_ahead: Vec<f64>,
     /// `|uⁿ|` per node (each node is a corner of four cells).
     speed: Vec<f64>,
     /// 1 where a cell dropped its viscosity this step, else 0 (the ghosts
@@ -286,8 +314,37 @@ impl GridSolverRuntime for ExplicitRuntime {
                     *w = (u * u + v * v).sqrt();
                 }
             });
-        let node_speed = &self.speed;
         let (u, v) = (&s.node_u, &s.node_v);
+        if visc.limiter != ViscosityLimiter::None {
+            self.div_ahead
+                .par_chunks_mut(nxc)
+                .enumerate()
+                .for_each(|(j, row)| {
+                    if cy.contains(&j) {
+                        for i in cx.clone() {
+                            row[i] = divergence(u, v, nxn, i, j, hx, hy);
+                        }
+                    }
+                });
+            grid.fill(Stagger::Cell, &mut self.div_ahead, None);
+        }
+        let ahead = &self.div_ahead;
+        // The fraction of q a compressing cell keeps.
+        let kept = |k: usize, d: f64| -> f64 {
+            if ahead.is_empty() {
+                return 1.0;
+            }
+            let axis = |below: f64, above: f64| {
+                let (rm, rp) = (below / d, above / d);
+                (0.5 * (rm + rp))
+                    .min(2.0 * rm)
+                    .min(2.0 * rp)
+                    .clamp(0.0, 1.0)
+            };
+            let psi = axis(ahead[k - 1], ahead[k + 1]).min(axis(ahead[k - nxc], ahead[k + nxc]));
+            1.0 - psi
+        };
+        let node_speed = &self.speed;
         // One pass over the cells: the divergence of uⁿ, the viscous
         // pressure that `advance` applies (neither depends on Δt) and the
         // signal speed.
@@ -328,7 +385,9 @@ impl GridSolverRuntime for ExplicitRuntime {
                         // internal energy than the particles hold
                         // (Orszag–Tang at 256² fails so, docs/mhd.md).
                         let cs = (gas * p.max(0.0) / rho).sqrt();
-                        q = rho * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
+                        q = kept(k, d)
+                            * rho
+                            * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
                     }
                     prow[i] = p;
                     trow[i] = (p + q) * area;
@@ -348,7 +407,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                         umax = umax.max(node_speed[n]);
                     }
                     let q = if d < 0.0 {
-                        2.0 * (visc.linear * cs + visc.quadratic * l * d.abs())
+                        2.0 * kept(k, d) * (visc.linear * cs + visc.quadratic * l * d.abs())
                     } else {
                         0.0
                     };
@@ -915,6 +974,67 @@ impl CellWork<'_> {
 mod tests {
     use super::*;
     use crate::grid::{Axis, Boundary};
+
+    /// Christensen's limiter tells a smooth compression from a shock: in a
+    /// uniform compression `u = −x` (every cell's divergence −1, so r = 1)
+    /// the limited viscosity is zero, the plain one `ρ(c₂ l² + c₁ c_s l)`
+    /// per cell; at a velocity jump (u = 1 left of x = 0.5, 0 right), whose
+    /// compression sits in one column of cells beside columns at rest
+    /// (r = 0), the limited and the plain `q` agree.
+    #[test]
+    fn christensen_limiter_keeps_shocks_and_drops_smooth_compression() {
+        let p = Boundary::Periodic;
+        let grid = Grid::new(Axis::new(8, 0.0, 1.0, p, p), Axis::new(8, 0.0, 1.0, p, p));
+        let area = grid.cell_area();
+        let ctx = BuildContext {
+            grid: &grid,
+            gamma: 1.4,
+            particles_per_cell: 4,
+            t_end: 1.0,
+        };
+        let q_of = |limiter: &str, u: &dyn Fn(f64) -> f64| -> Vec<f64> {
+            let solver: ExplicitLagrangian =
+                serde_json::from_str(&format!(r#"{{"viscosity": {{"limiter": "{limiter}"}}}}"#))
+                    .unwrap();
+            let mut run = solver.runtime(&ctx);
+            let mut s = GridState::new(&grid, false, false);
+            for j in 0..grid.y.len(Stagger::Node) {
+                for i in 0..grid.x.len(Stagger::Node) {
+                    let x = grid.x.position(i, Stagger::Node);
+                    s.node_u[j * grid.x.len(Stagger::Node) + i] = u(x);
+                }
+            }
+            s.rho.fill(1.0);
+            s.p.fill(1.0);
+            run.stable_dt(&grid, &s, 1.4, 0.4);
+            let mut q = Vec::new();
+            for j in grid.y.canonical(Stagger::Cell) {
+                for i in grid.x.canonical(Stagger::Cell) {
+                    q.push(run.ptot[grid.index(Stagger::Cell, i, j)] / area - 1.0);
+                }
+            }
+            q
+        };
+        // A uniform compression away from the periodic seam: u = −(x − 0.5)
+        // on the nodes the eight cells of each row read.
+        let uniform = |x: f64| -(x - 0.5);
+        let plain = q_of("none", &uniform);
+        let limited = q_of("christensen", &uniform);
+        let (l, cs) = (grid.x.d, 1.4f64.sqrt());
+        for (k, (&a, &b)) in plain.iter().zip(&limited).enumerate() {
+            let (i, _) = (k % 8, k / 8);
+            if (1..7).contains(&i) {
+                assert!((a - (l * l + 0.2 * cs * l)).abs() < 1e-12, "{k}: {a}");
+                assert!(b.abs() < 1e-15, "{k}: {b}");
+            }
+        }
+        let jump = |x: f64| if x < 0.5 - 1e-9 { 1.0 } else { 0.0 };
+        let (plain, limited) = (q_of("none", &jump), q_of("christensen", &jump));
+        assert!(plain.iter().any(|&q| q > 0.1), "{plain:?}");
+        for (a, b) in plain.iter().zip(&limited) {
+            assert!((a - b).abs() < 1e-15, "{a} {b}");
+        }
+    }
 
     /// One viscosity coefficient may be given alone; the other keeps its
     /// default.
