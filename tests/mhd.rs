@@ -476,3 +476,37 @@ fn orszag_tang_and_rotor_keep_their_point_symmetry() {
         }
     }
 }
+
+/// The viscosity limiter (`grid_solver.viscosity.limiter = christensen`)
+/// lets a large linear coefficient act at shocks only. With c₁ = 2 at 64²
+/// (Orszag–Tang at t = 0.25, density against Athena++) and 64×32 (the fast
+/// linear wave, RMS L1): limited, Orszag–Tang's error is under 0.85 of the
+/// shipped c₁ = 0.2's (measured 4.42% against 5.52%) and the wave's under
+/// the shipped one's (2.63e-7 against 2.77e-7); unlimited, the same
+/// coefficient damps everything, Orszag–Tang worse than shipped (8.0%) and
+/// the wave more than twice (8.58e-7).
+#[test]
+fn limited_viscosity_sharpens_shocks_and_spares_the_wave() {
+    let ot = |v: &str| {
+        let set = format!("grid_solver.viscosity={v}");
+        let s = run_scenario(
+            "orszag_tang.json",
+            &["grid.nx=64", "grid.ny=64", "time.t_end=0.25", &set],
+        );
+        error(&s, "density_l1_rel")
+    };
+    let wave = |v: &str| {
+        let set = format!("grid_solver.viscosity={v}");
+        let s = run_scenario("linear_wave.json", &["grid.nx=64", "grid.ny=32", &set]);
+        error(&s, "rms_l1")
+    };
+    let (shipped, limited, plain) = (
+        r#"{"linear": 0.2}"#,
+        r#"{"linear": 2.0, "limiter": "christensen"}"#,
+        r#"{"linear": 2.0}"#,
+    );
+    let (o, ol, op) = (ot(shipped), ot(limited), ot(plain));
+    assert!(ol < 0.85 * o && op > o, "Orszag–Tang: {o} {ol} {op}");
+    let (w, wl, wp) = (wave(shipped), wave(limited), wave(plain));
+    assert!(wl < w && wp > 2.0 * w, "linear wave: {w} {wl} {wp}");
+}

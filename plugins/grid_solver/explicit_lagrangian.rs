@@ -32,6 +32,13 @@
 //! (`health.solver.viscosity_dropped_cell_steps`). Otherwise `q`'s work there
 //! is negative and can exceed the internal energy of the cell's particles.
 //!
+//! Option `viscosity.limiter`: `christensen` scales `q` by `1 − ψ`, ψ
+//! Christensen's monotonic limiter of the neighbours' divergence over the
+//! cell's own (1 for a compression that varies smoothly across the cells, 0
+//! where the neighbours do not compress, as beside a shock), so a smooth
+//! wave is not damped and a larger linear coefficient can be used at the
+//! shocks (`docs/studies.md`, "Shock accuracy").
+//!
 //! In a magnetic scene the Lorentz force is the divergence of the Maxwell
 //! stress `T = B B − |B|²/2 I` with the same node operator `G`: momentum is
 //! conserved exactly; its work is an exchange with the field, not with the
