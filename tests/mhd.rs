@@ -125,11 +125,12 @@ fn uncleaned_div_b_grows_where_the_others_do_not() {
 
 /// Conservation at the bounds a test states, beside its physics: mass to
 /// round-off (outflow included), the total energy (kinetic + internal +
-/// magnetic, work through open sides included) under `energy` (truncation
-/// error in MHD: the field's energy follows the strategy, not an adjoint of
-/// the Lorentz force), and the momentum under `momentum` (round-off in a
-/// periodic box, and in a flow symmetric about the box's centre whose
-/// open sides push alike on both ends).
+/// magnetic, the pressure's work through open sides included, the Poynting
+/// flux not: the rotor and Brio–Wu end before their waves reach the sides)
+/// under `energy` (truncation error in MHD: the field's energy follows the
+/// strategy, not an adjoint of the Lorentz force), and the momentum under
+/// `momentum` (round-off in a periodic box, and in a flow symmetric about
+/// the box's centre whose open sides push alike on both ends).
 fn assert_conserved(s: &Summary, what: &str, energy: f64, momentum: f64) {
     let c = &s.conservation;
     assert!(
@@ -240,10 +241,10 @@ fn brio_wu_converges_to_athena() {
 /// Brio–Wu's strip keeps 4 cells across at every resolution, so at 1024
 /// cells they are 4 Δx tall. The moving grid measures its markers'
 /// distortion in cell coordinates, where an undeformed tall cell is the unit
-/// square, not a stretched one: the run never remaps (measured 0; one
-/// measured in units of Δx sees an edge of 4 cells at once and remaps every
-/// step, diffusing A_z each time: 1672 remaps, density L1 5.25e-3), and its
-/// density error against Athena++ is under 4.6e-3 (measured 4.07e-3).
+/// square, not a stretched one: the run never remaps (measured 0; measured
+/// in units of Δx its cells' edges would be 4 cells long from the start, a
+/// remap every step and A_z diffused each time), and its density error
+/// against Athena++ is under 4.6e-3 (measured 4.07e-3).
 #[test]
 fn brio_wu_tall_cells_are_not_stretched() {
     let s = run_scenario("brio_wu.json", &["grid.nx=1024"]);
@@ -294,8 +295,9 @@ fn orszag_tang_converges_to_athena() {
 /// The rotor converges to Athena++ at 512² with every magnetic strategy:
 /// from 64² to 128² the density error falls to at most 0.8 of itself
 /// (measured 0.63–0.67, order 0.6–0.7, the order Orszag–Tang shows at
-/// 0.78), and at 128² it is under 7% of the mean (measured 5.4–6.1%, so a
-/// broken taper, initial pressure or braking, which left 25%, fails it).
+/// 0.78), and at 128² it is under 7% of the mean (measured 5.4–6.1%; a
+/// uniform initial pressure, Balsara & Spicer's, gives 25% at every
+/// resolution, so a set-up that is not Athena++'s fails it).
 #[test]
 fn rotor_converges_to_athena() {
     for strategy in [

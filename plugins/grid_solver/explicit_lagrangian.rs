@@ -983,11 +983,13 @@ mod tests {
     use crate::grid::{Axis, Boundary};
 
     /// Christensen's limiter tells a smooth compression from a shock: in a
-    /// uniform compression `u = −x` (every cell's divergence −1, so r = 1)
-    /// the limited viscosity is zero, the plain one `ρ(c₂ l² + c₁ c_s l)`
-    /// per cell; at a velocity jump (u = 1 left of x = 0.5, 0 right), whose
-    /// compression sits in one column of cells beside columns at rest
-    /// (r = 0), the limited and the plain `q` agree.
+    /// uniform compression along x or along y (`u = −x` or `v = −y`: every
+    /// cell's divergence −1, so r = 1) the limited viscosity is zero, the
+    /// plain one `ρ(c₂ l² + c₁ c_s l)` per cell, and the limited time step
+    /// is the one without viscosity's signal speed (longer than the plain
+    /// one by `(c + 2(c₁ c_s + c₂ l))/c`, c = c_s + |u|max); at a velocity
+    /// jump along either axis, whose compression sits in one row of cells
+    /// beside rows at rest (r = 0), the limited and the plain `q` agree.
     #[test]
     fn christensen_limiter_keeps_shocks_and_drops_smooth_compression() {
         let p = Boundary::Periodic;
@@ -999,47 +1001,70 @@ mod tests {
             particles_per_cell: 4,
             t_end: 1.0,
         };
-        let q_of = |limiter: &str, u: &dyn Fn(f64) -> f64| -> Vec<f64> {
+        // q per canonical cell (row-major) and the time step, for a node
+        // velocity f(position along the axis) along x (axis 0) or y (1).
+        let q_of = |limiter: &str, axis: usize, f: &dyn Fn(f64) -> f64| -> (Vec<f64>, f64) {
             let solver: ExplicitLagrangian =
                 serde_json::from_str(&format!(r#"{{"viscosity": {{"limiter": "{limiter}"}}}}"#))
                     .unwrap();
             let mut run = solver.runtime(&ctx);
             let mut s = GridState::new(&grid, false, false);
+            let nxn = grid.x.len(Stagger::Node);
             for j in 0..grid.y.len(Stagger::Node) {
-                for i in 0..grid.x.len(Stagger::Node) {
-                    let x = grid.x.position(i, Stagger::Node);
-                    s.node_u[j * grid.x.len(Stagger::Node) + i] = u(x);
+                for i in 0..nxn {
+                    let (x, y) = (
+                        grid.x.position(i, Stagger::Node),
+                        grid.y.position(j, Stagger::Node),
+                    );
+                    if axis == 0 {
+                        s.node_u[j * nxn + i] = f(x);
+                    } else {
+                        s.node_v[j * nxn + i] = f(y);
+                    }
                 }
             }
             s.rho.fill(1.0);
             s.p.fill(1.0);
-            run.stable_dt(&grid, &s, 1.4, 0.4);
+            let (dt, _) = run.stable_dt(&grid, &s, 1.4, 0.4);
             let mut q = Vec::new();
             for j in grid.y.canonical(Stagger::Cell) {
                 for i in grid.x.canonical(Stagger::Cell) {
                     q.push(run.ptot[grid.index(Stagger::Cell, i, j)] / area - 1.0);
                 }
             }
-            q
+            (q, dt)
         };
-        // A uniform compression away from the periodic seam: u = −(x − 0.5)
-        // on the nodes the eight cells of each row read.
-        let uniform = |x: f64| -(x - 0.5);
-        let plain = q_of("none", &uniform);
-        let limited = q_of("christensen", &uniform);
         let (l, cs) = (grid.x.d, 1.4f64.sqrt());
-        for (k, (&a, &b)) in plain.iter().zip(&limited).enumerate() {
-            let (i, _) = (k % 8, k / 8);
-            if (1..7).contains(&i) {
-                assert!((a - (l * l + 0.2 * cs * l)).abs() < 1e-12, "{k}: {a}");
-                assert!(b.abs() < 1e-15, "{k}: {b}");
+        // Away from the periodic seam, where the compression wraps.
+        let inside =
+            |k: usize, axis: usize| (1..7).contains(&if axis == 0 { k % 8 } else { k / 8 });
+        let uniform = |x: f64| -(x - 0.5);
+        for axis in [0, 1] {
+            let (plain, dt_plain) = q_of("none", axis, &uniform);
+            let (limited, dt_limited) = q_of("christensen", axis, &uniform);
+            for (k, (&a, &b)) in plain.iter().zip(&limited).enumerate() {
+                if inside(k, axis) {
+                    assert!(
+                        (a - (l * l + 0.2 * cs * l)).abs() < 1e-12,
+                        "{axis} {k}: {a}"
+                    );
+                    assert!(b.abs() < 1e-15, "{axis} {k}: {b}");
+                }
             }
-        }
-        let jump = |x: f64| if x < 0.5 - 1e-9 { 1.0 } else { 0.0 };
-        let (plain, limited) = (q_of("none", &jump), q_of("christensen", &jump));
-        assert!(plain.iter().any(|&q| q > 0.1), "{plain:?}");
-        for (a, b) in plain.iter().zip(&limited) {
-            assert!((a - b).abs() < 1e-15, "{a} {b}");
+            // The fastest cells: |u| = 0.5 at the seam's neighbours.
+            let c = cs + 0.5;
+            let want = (c + 2.0 * (0.2 * cs + l)) / c;
+            assert!(
+                (dt_limited / dt_plain - want).abs() < 1e-9,
+                "{axis}: {dt_limited} / {dt_plain}, want {want}"
+            );
+            let jump = |x: f64| if x < 0.5 - 1e-9 { 1.0 } else { 0.0 };
+            let (plain, _) = q_of("none", axis, &jump);
+            let (limited, _) = q_of("christensen", axis, &jump);
+            assert!(plain.iter().any(|&q| q > 0.1), "{axis}: {plain:?}");
+            for (a, b) in plain.iter().zip(&limited) {
+                assert!((a - b).abs() < 1e-15, "{axis}: {a} {b}");
+            }
         }
     }
 

@@ -607,9 +607,9 @@ fn interpolate(
 /// quadrilateral (the last one's right side is the next one's left) and
 /// its bottom and top edges, with the values of the quadrilateral's own
 /// corner differences (a reversed edge is the exact negation; only a zero
-/// difference can change its sign, which no comparison sees). The corner
-/// area divides by the cell area once, at the end: the division is monotonic,
-/// so the smallest quotient is the quotient of the smallest cross product.
+/// difference can change its sign, which no comparison sees). In cell
+/// coordinates an undeformed cell's area is 1, so the corner area is the
+/// cross product itself.
 fn distortion(m: &Markers) -> (f64, f64, f64) {
     let (ax, ay) = (m.ax, m.ay);
     // Edges in cells are about one, so the plain square root below neither
@@ -933,13 +933,13 @@ mod tests {
         assert!((s - 1.0 / 10f64.sqrt()).abs() < 1e-9, "{s}");
         m.x[9] += 2.0 * grid.x.d; // folds its quadrilaterals
         assert!(distortion(&m).0 <= 0.0);
-        // Undeformed cells of any aspect ratio measure as the unit square
-        // (Brio–Wu's strip at 1024 × 4 has cells 4 Δx tall), and a stretch
-        // along y is in units of Δy.
-        for (nx, ny) in [(64, 4), (4, 64)] {
+        // Undeformed cells of any aspect ratio measure as the unit square:
+        // cells 4 Δx tall (Brio–Wu's strip at 1024 × 4) and 256 Δy wide; a
+        // stretch along y is in units of Δy.
+        for (nx, ny, height) in [(64, 4, 0.25), (4, 64, 1.0 / 16.0)] {
             let grid = Grid::new(
                 Axis::new(nx, 0.0, 1.0, Boundary::Wall, Boundary::Wall),
-                Axis::new(ny, 0.0, 1.0 / 16.0, Boundary::Wall, Boundary::Wall),
+                Axis::new(ny, 0.0, height, Boundary::Wall, Boundary::Wall),
             );
             let mut m = Markers::at_nodes(&grid, |_, _| 0.0);
             let (s, l, a) = distortion(&m);

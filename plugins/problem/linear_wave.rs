@@ -307,7 +307,7 @@ impl WaveRuntime {
     /// cell sums are orthogonal on the periodic grid), `a cos θ + b sin θ =
     /// A cos(θ − φ)`. Returns the phase speed `(ωt + δ)/(|k| t)`, with `δ`
     /// the phase `φ` has run ahead of the exact `ωt` (wrapped into
-    /// `(−π, π]`, so it is the speed only while the wave is less than half a
+    /// `[−π, π)`, so it is the speed only while the wave is less than half a
     /// wavelength off; none at t = 0), and the amplitude `A` over the
     /// initial one.
     fn measured_wave(&self, obs: &Observation) -> (Option<f64>, f64) {

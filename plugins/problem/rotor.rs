@@ -2,8 +2,9 @@
 //! uniform field launches torsional Alfvén waves and is braked by them. A
 //! test of strong magnetic forces and rotation with no closed form: with
 //! Athena++'s set-up (its taper, its initial pressure, the default
-//! parameters, γ = 1.4, the unit box) the errors of density, pressure, velocity and B at t = 0.15 are
-//! measured against Athena++ at 512² averaged to 256² (see
+//! parameters, γ = 1.4, the unit box) the errors of density, pressure,
+//! velocity and B at t = 0.15 are measured against Athena++ at 512²
+//! averaged to 256² (see
 //! [`crate::plugins::problem::reference`]); otherwise the run reports its
 //! health and conservation only.
 
@@ -32,7 +33,8 @@ pub struct Rotor {
     /// Disc density (ambient 1).
     #[serde(default = "d_rho")]
     pub rho_disc: f64,
-    /// Uniform pressure.
+    /// Ambient pressure: everywhere with `initial_pressure: uniform`; the
+    /// disc adds `(γ − 1) ρv²/2` to it with `athena`.
     #[serde(default = "d_p")]
     pub pressure: f64,
     /// Disc radius `r₀` and taper radius `r₁`.
