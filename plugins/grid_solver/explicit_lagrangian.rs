@@ -352,9 +352,9 @@ impl GridSolverRuntime for ExplicitRuntime {
             1.0 - psi
         };
         let node_speed = &self.speed;
-        // One pass over the cells: the divergence of uⁿ, the viscous
-        // pressure that `advance` applies (neither depends on Δt) and the
-        // signal speed.
+        // One pass over the cells: the divergence of uⁿ (the limiter's, when
+        // it computed them ahead), the viscous pressure that `advance`
+        // applies (neither depends on Δt) and the signal speed.
         let (speed, at) = self
             .div
             .par_chunks_mut(nxc)
@@ -374,8 +374,13 @@ impl GridSolverRuntime for ExplicitRuntime {
                 let mut open = true;
                 for i in cx.clone() {
                     let k = j * nxc + i;
-                    let d = divergence(u, v, nxn, i, j, hx, hy);
+                    let d = if ahead.is_empty() {
+                        divergence(u, v, nxn, i, j, hx, hy)
+                    } else {
+                        ahead[k]
+                    };
                     drow[i] = d;
+                    let keep = if d < 0.0 { kept(k, d) } else { 1.0 };
                     // `ptot` holds (p + q) ΔV and `pcell` the pressure of the work.
                     let (p, rho) = match pressure {
                         PressureFrom::Density => (s.p[k], s.rho[k]),
@@ -392,7 +397,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                         // internal energy than the particles hold
                         // (Orszag–Tang at 256² fails so, docs/mhd.md).
                         let cs = (gas * p.max(0.0) / rho).sqrt();
-                        q = kept(k, d)
+                        q = keep
                             * rho
                             * (visc.quadratic * l * l * d * d - visc.linear * cs * l * d);
                     }
@@ -414,7 +419,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                         umax = umax.max(node_speed[n]);
                     }
                     let q = if d < 0.0 {
-                        2.0 * kept(k, d) * (visc.linear * cs + visc.quadratic * l * d.abs())
+                        2.0 * keep * (visc.linear * cs + visc.quadratic * l * d.abs())
                     } else {
                         0.0
                     };
