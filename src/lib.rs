@@ -18,6 +18,7 @@ pub mod cycle;
 pub mod diagnostics;
 pub mod error;
 pub mod grid;
+pub mod integration;
 pub mod mhd;
 pub mod output;
 pub mod particles;

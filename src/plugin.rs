@@ -29,6 +29,8 @@ pub struct BuildContext<'a> {
     pub particles_per_cell: usize,
     /// End time of the run.
     pub t_end: f64,
+    /// How the step advances the flow in time.
+    pub integration: crate::scenario::Integration,
 }
 
 /// The plugin families.

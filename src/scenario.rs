@@ -6,6 +6,7 @@
 
 use crate::error::ScenarioError;
 use crate::grid::{Axis, Boundary, Grid};
+pub use crate::integration::Integration;
 use crate::plugins::grid_solver::GridSolver;
 use crate::plugins::kernel::Kernel;
 use crate::plugins::magnetic::MagneticStrategy;
@@ -173,6 +174,9 @@ pub struct TimeSpec {
     /// Step budget: a run that needs more fails.
     #[serde(default = "default_max_steps")]
     pub max_steps: u64,
+    /// How the step advances the flow in time.
+    #[serde(default)]
+    pub integration: Integration,
 }
 
 fn default_growth() -> f64 {

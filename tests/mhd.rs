@@ -512,3 +512,41 @@ fn limited_viscosity_sharpens_shocks_and_spares_the_wave() {
     let (w, wl, wp) = (wave(shipped), wave(limited), wave(plain));
     assert!(wl < w && wp > 2.0 * w, "linear wave: {w} {wl} {wp}");
 }
+
+/// The midpoint integration (`time.integration = midpoint`: forces from the
+/// half-step state, drift with the time-centred node velocity) is second
+/// order in time. With the viscosity limited where the compression is
+/// smooth (Christensen's limiter; the unlimited linear term damps a smooth
+/// wave at first order in Δx), the fast linear wave's RMS L1 error falls
+/// at order ≥ 1.8 from 32×16 to 64×32 to 128×64 (measured 1.95 and 1.99: 1.01e-6, 2.63e-7, 6.63e-8; the
+/// shipped symplectic Euler gives 1.90 and 1.77), and its phase speed lags
+/// by the spatial error alone: under 0.35% at 128×64 (measured 0.314%,
+/// against 0.519% with symplectic Euler, whose lag falls with the CFL
+/// number). Energy and momentum stay at round-off.
+#[test]
+fn midpoint_integration_is_second_order_on_the_fast_wave() {
+    let runs: Vec<_> = [16, 32, 64]
+        .iter()
+        .map(|&n| {
+            let (nx, ny) = (format!("grid.nx={}", 2 * n), format!("grid.ny={n}"));
+            let s = run_scenario(
+                "linear_wave.json",
+                &[
+                    &nx,
+                    &ny,
+                    "time.integration=midpoint",
+                    "grid_solver.viscosity.limiter=christensen",
+                ],
+            );
+            assert_conserved(&s, "midpoint", 1e-12, 1e-15);
+            s
+        })
+        .collect();
+    let e: Vec<f64> = runs.iter().map(|s| error(s, "rms_l1")).collect();
+    for w in e.windows(2) {
+        let order = (w[0] / w[1]).log2();
+        assert!(order >= 1.8, "errors {e:?}");
+    }
+    let lag = error(&runs[2], "phase_speed_rel_error").abs();
+    assert!(lag < 3.5e-3, "phase speed error {lag}");
+}

@@ -36,6 +36,7 @@ fn the_copy_builds_the_same_problem_as_the_library() {
         gamma: 1.4,
         particles_per_cell: 4,
         t_end: 0.2,
+        integration: Default::default(),
     };
     let copy: Box<dyn plugins::problem::Problem> = serde_json::from_str(json).unwrap();
     let lib: Box<dyn flipmhd::plugins::problem::Problem> = serde_json::from_str(json).unwrap();

@@ -49,6 +49,7 @@ use crate::grid::{Grid, Stagger};
 use crate::plugin::BuildContext;
 use crate::plugins::grid_solver::{GridSolver, GridSolverRuntime};
 use crate::register_plugin;
+use crate::scenario::Integration;
 use crate::state::GridState;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -194,6 +195,7 @@ impl ExplicitLagrangian {
             maxwell: None,
             viscosity_dropped: 0,
             visc: self.viscosity,
+            midpoint: ctx.integration == Integration::Midpoint,
         }
     }
 }
@@ -238,6 +240,9 @@ struct ExplicitRuntime {
     /// Cell-steps whose viscosity was dropped because the flow turned
     /// within the step.
     viscosity_dropped: u64,
+    /// Whether the forces come from the state predicted at the half step
+    /// ([`Integration::Midpoint`]).
+    midpoint: bool,
 }
 
 /// Four-node divergence at cell `(i, j)` (storage indices; nodes `(i..=i+1, j..=j+1)`).
@@ -464,6 +469,22 @@ impl GridSolverRuntime for ExplicitRuntime {
 
         // The viscous pressure `ptot` (and `pcell`, the pressure of the
         // work) and D(uⁿ) `div` come from stable_dt, for the same state.
+        if self.midpoint {
+            // The half-step pressure of each Lagrangian cell, advanced over
+            // Δt/2 with D(uⁿ): dp/dt = −(γ p + (γ − 1) q) ∇·u, its adiabatic
+            // part integrated exactly (p* > 0 whatever the step), q kept.
+            let (g, half) = (self.gamma, 0.5 * dt);
+            self.ptot
+                .par_iter_mut()
+                .zip(self.pcell.par_iter_mut())
+                .zip(self.div.par_iter())
+                .for_each(|((t, p), &d)| {
+                    let q = *t / area - *p;
+                    let ps = *p * (-g * half * d).exp() - (g - 1.0) * q * half * d;
+                    *p = ps;
+                    *t = (ps + q) * area;
+                });
+        }
 
         // Lorentz force as the divergence of the Maxwell stress
         // T = B B − |B|²/2 I, with the same node operator as the pressure
@@ -472,12 +493,30 @@ impl GridSolverRuntime for ExplicitRuntime {
             let (mxx, mxy) = self
                 .maxwell
                 .get_or_insert_with(|| (grid.field(Stagger::Cell), grid.field(Stagger::Cell)));
+            let (u, v) = (&s.node_u, &s.node_v);
+            let half = if self.midpoint { 0.5 * dt } else { 0.0 };
             mxx.par_iter_mut()
                 .zip(mxy.par_iter_mut())
                 .enumerate()
                 .for_each(|(k, (xx, xy))| {
-                    *xx = 0.5 * area * (b.x[k] * b.x[k] - b.y[k] * b.y[k]);
-                    *xy = area * b.x[k] * b.y[k];
+                    let (mut bx, mut by) = (b.x[k], b.y[k]);
+                    if half > 0.0 {
+                        // The half-step field of the Lagrangian cell,
+                        // dB/dt = (B·∇)u − B ∇·u with the cell's ∇uⁿ.
+                        let (i, j) = (k % nxc, k / nxc);
+                        let n00 = j * nxn + i;
+                        let (n10, n01, n11) = (n00 + 1, n00 + nxn, n00 + nxn + 1);
+                        let uy = hy * (u[n01] + u[n11] - u[n00] - u[n10]);
+                        let vx = hx * (v[n10] + v[n11] - v[n00] - v[n01]);
+                        let ux = hx * (u[n10] + u[n11] - u[n00] - u[n01]);
+                        let vy = hy * (v[n01] + v[n11] - v[n00] - v[n10]);
+                        (bx, by) = (
+                            bx + half * (by * uy - bx * vy),
+                            by + half * (bx * vx - by * ux),
+                        );
+                    }
+                    *xx = 0.5 * area * (bx * bx - by * by);
+                    *xy = area * bx * by;
                 });
         }
         let cxc = grid.x.canonical(Stagger::Cell);
@@ -1005,6 +1044,7 @@ mod tests {
             gamma: 1.4,
             particles_per_cell: 4,
             t_end: 1.0,
+            integration: Default::default(),
         };
         // q per canonical cell (row-major) and the time step, for a node
         // velocity f(position along the axis) along x (axis 0) or y (1).
@@ -1155,7 +1195,8 @@ mod tests {
     /// sides, walls and an outflow side (a dropped cell on a periodic side
     /// changes nodes on the far side through its ghost), both pressures,
     /// with and without the vacuum-edge limiter (heat owed) and a magnetic
-    /// field, nodes without mass among them. The reference nodes come from
+    /// field, both time integrations (the midpoint's half-step pressure
+    /// computed here again), nodes without mass among them. The reference nodes come from
     /// `NodeForce::at`, node by node; the first pass's branch-free rows
     /// (`NodeForce::row`, all four variants) are also checked against it at
     /// every node, with massless nodes that move and a NaN mass.
@@ -1184,12 +1225,16 @@ mod tests {
                 (Boundary::Outflow, Boundary::Wall),
             ),
         ] {
-            for (pressure, magnetic, floor) in [
+            let forms = [Integration::SymplecticEuler, Integration::Midpoint];
+            for (pressure, magnetic, floor, integration) in [
                 (PressureFrom::Density, false, 0.5),
                 (PressureFrom::Energy, true, 0.5),
                 (PressureFrom::Density, true, 0.0),
                 (PressureFrom::Energy, false, 0.0),
-            ] {
+            ]
+            .into_iter()
+            .flat_map(|(p, m, f)| forms.map(|i| (p, m, f, i)))
+            {
                 let grid = Grid::new(
                     Axis::new(nx, 0.0, 1.0, bx.0, bx.1),
                     // Δy ≠ Δx: a swapped half-width shows.
@@ -1201,6 +1246,7 @@ mod tests {
                     gamma: 1.4,
                     particles_per_cell: 4,
                     t_end: 1.0,
+                    integration,
                 };
                 let solver = ExplicitLagrangian {
                     pressure,
@@ -1271,10 +1317,23 @@ mod tests {
                     ptot[k] = (p + q) * area;
                 }
                 let bits = |f: &[f64]| f.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                let case = format!("{bx:?}/{by:?} {pressure:?}, B {magnetic}, floor {floor}");
+                let case = format!(
+                    "{bx:?}/{by:?} {pressure:?}, B {magnetic}, floor {floor}, {integration:?}"
+                );
                 assert_eq!(bits(&run.div), bits(&div), "{case}: div");
                 assert_eq!(bits(&run.ptot), bits(&ptot), "{case}: (p + q) ΔV");
                 assert_eq!(bits(&run.pcell), bits(&pcell), "{case}: p");
+                if integration == Integration::Midpoint {
+                    // The half-step pressure the advance takes its forces
+                    // and work from: p advanced over Δt/2 with D(uⁿ), q kept.
+                    let (g, half) = (1.4, 0.5 * dt);
+                    for k in 0..ptot.len() {
+                        let q = ptot[k] / area - pcell[k];
+                        let p =
+                            pcell[k] * (-g * half * div[k]).exp() - (g - 1.0) * q * half * div[k];
+                        (pcell[k], ptot[k]) = (p, (p + q) * area);
+                    }
+                }
 
                 run.advance(&grid, &mut s, dt);
                 let (dropped, uses) = (run.viscosity_dropped as usize, run.limiter_uses);

@@ -33,6 +33,8 @@ use crate::grid::Grid;
 use crate::particles::Particles;
 use crate::plugin::BuildContext;
 use crate::plugins::problem::ProblemRuntime;
+#[cfg(doc)]
+use crate::scenario::Integration;
 use crate::state::GridState;
 use crate::transfer::Transfers;
 use std::collections::BTreeMap;
@@ -64,6 +66,11 @@ pub struct MagneticContext<'a> {
     pub dt: f64,
     /// Time at the start of the step.
     pub time: f64,
+    /// The node velocity `(u, v)` the strategy's carriers drift with over
+    /// the step, the particles' push velocity: `u^L` (`state.node_ul/vl`),
+    /// or `(uⁿ + u^L)/2` under [`Integration::Midpoint`]; empty in the
+    /// projection step.
+    pub drift: [&'a [f64]; 2],
 }
 
 /// A built magnetic strategy.
@@ -76,7 +83,7 @@ pub trait MagneticRuntime: Send + Sync + Debug {
         state: &mut GridState,
     ) -> Result<(), SimulationError>;
     /// Step 6: advances the strategy's own representation with the flow
-    /// (`state.node_ul/vl` hold the Lagrangian velocity the push will use).
+    /// (`ctx.drift` is the node velocity the particles' push uses).
     fn advance(
         &mut self,
         ctx: &MagneticContext,

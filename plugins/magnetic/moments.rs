@@ -24,6 +24,7 @@ use crate::plugins::magnetic::{MagneticContext, MagneticRuntime, MagneticStrateg
 use crate::plugins::poisson::{PoissonRuntime, PoissonSolver};
 use crate::plugins::problem::ProblemRuntime;
 use crate::register_plugin;
+use crate::scenario::Integration;
 use crate::state::GridState;
 use crate::transfer::{DepositWorkspace, Source};
 use serde::{Deserialize, Serialize};
@@ -132,6 +133,7 @@ fn build(
         gy: g.field(Stagger::Cell),
         ws: DepositWorkspace::default(),
         grad: Default::default(),
+        integration: ctx.integration,
         solves: 0,
         iterations: 0,
         worst_residual: 0.0,
@@ -149,6 +151,9 @@ struct MomentRuntime {
     ws: DepositWorkspace,
     /// `∂u/∂x, ∂v/∂x, ∂u/∂y, ∂v/∂y` at the particles.
     grad: [Vec<f64>; 4],
+    /// The step form of the moments' update (explicit, or Cayley under the
+    /// midpoint integration).
+    integration: Integration,
     solves: u64,
     iterations: u64,
     worst_residual: f64,
@@ -240,7 +245,7 @@ impl MagneticRuntime for MomentRuntime {
         &mut self,
         ctx: &MagneticContext,
         particles: &mut Particles,
-        state: &GridState,
+        _state: &GridState,
     ) -> Result<(), SimulationError> {
         let n = particles.len();
         for g in self.grad.iter_mut() {
@@ -251,16 +256,28 @@ impl MagneticRuntime for MomentRuntime {
             ctx.grid,
             Stagger::Node,
             (&particles.x, &particles.y),
-            &[&state.node_ul, &state.node_vl],
+            &ctx.drift,
             &mut [ux, vx],
             &mut [uy, vy],
         );
         let dt = ctx.dt;
         let (_, [bx, by]) = particles.split_columns_mut(self.cols);
-        for p in 0..n {
-            let (x, y) = (bx[p], by[p]);
-            bx[p] = x + dt * (ux[p] * x + uy[p] * y);
-            by[p] = y + dt * (vx[p] * x + vy[p] * y);
+        match self.integration {
+            Integration::SymplecticEuler => {
+                for p in 0..n {
+                    let (x, y) = (bx[p], by[p]);
+                    bx[p] = x + dt * (ux[p] * x + uy[p] * y);
+                    by[p] = y + dt * (vx[p] * x + vy[p] * y);
+                }
+            }
+            Integration::Midpoint => {
+                for p in 0..n {
+                    let m = Integration::Midpoint.step_matrix(dt, [ux[p], uy[p], vx[p], vy[p]]);
+                    let (x, y) = (bx[p], by[p]);
+                    bx[p] = m[(0, 0)] * x + m[(0, 1)] * y;
+                    by[p] = m[(1, 0)] * x + m[(1, 1)] * y;
+                }
+            }
         }
         Ok(())
     }

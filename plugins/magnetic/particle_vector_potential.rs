@@ -27,6 +27,7 @@ use crate::plugins::magnetic::field_setup;
 use crate::plugins::magnetic::{MagneticContext, MagneticRuntime, MagneticStrategy};
 use crate::plugins::problem::ProblemRuntime;
 use crate::register_plugin;
+use crate::scenario::Integration;
 use crate::state::GridState;
 use crate::transfer::{DepositWorkspace, Source};
 use serde::{Deserialize, Serialize};
@@ -86,6 +87,7 @@ impl MagneticStrategy for ParticlePotential {
             sy: g.field(Stagger::Node),
             ws: DepositWorkspace::default(),
             scratch: Default::default(),
+            integration: ctx.integration,
         })))
     }
 }
@@ -109,6 +111,9 @@ struct ParticleRuntime {
     ws: DepositWorkspace,
     /// Per particle: `Ā − g·x`, and the velocity and its gradient.
     scratch: [Vec<f64>; 7],
+    /// The step form of the gradient's update (explicit, or Cayley under
+    /// the midpoint integration).
+    integration: Integration,
 }
 
 impl MagneticRuntime for ParticleRuntime {
@@ -176,7 +181,7 @@ impl MagneticRuntime for ParticleRuntime {
         &mut self,
         ctx: &MagneticContext,
         particles: &mut Particles,
-        state: &GridState,
+        _state: &GridState,
     ) -> Result<(), SimulationError> {
         let n = particles.len();
         let pos = (particles.x.as_slice(), particles.y.as_slice());
@@ -184,13 +189,8 @@ impl MagneticRuntime for ParticleRuntime {
         if self.mean != [0.0, 0.0] {
             u.resize(n, 0.0);
             v.resize(n, 0.0);
-            ctx.transfers.gather(
-                ctx.grid,
-                Stagger::Node,
-                pos,
-                &[&state.node_ul, &state.node_vl],
-                &mut [u, v],
-            );
+            ctx.transfers
+                .gather(ctx.grid, Stagger::Node, pos, &ctx.drift, &mut [u, v]);
         }
         if self.grad.is_some() {
             for g in [&mut *ux, &mut *vx, &mut *uy, &mut *vy] {
@@ -200,7 +200,7 @@ impl MagneticRuntime for ParticleRuntime {
                 ctx.grid,
                 Stagger::Node,
                 pos,
-                &[&state.node_ul, &state.node_vl],
+                &ctx.drift,
                 &mut [ux, vx],
                 &mut [uy, vy],
             );
@@ -215,10 +215,23 @@ impl MagneticRuntime for ParticleRuntime {
         if let Some(cols) = self.grad {
             // g = ∇Ā, ∇A = g + (−B̄_y, B̄_x); dg/dt = −(∇u)ᵀ ∇A.
             let (_, [gx, gy]) = particles.split_columns_mut(cols);
-            for p in 0..n {
-                let (ax, ay) = (gx[p] - by, gy[p] + bx);
-                gx[p] -= dt * (ux[p] * ax + vx[p] * ay);
-                gy[p] -= dt * (uy[p] * ax + vy[p] * ay);
+            match self.integration {
+                Integration::SymplecticEuler => {
+                    for p in 0..n {
+                        let (ax, ay) = (gx[p] - by, gy[p] + bx);
+                        gx[p] -= dt * (ux[p] * ax + vx[p] * ay);
+                        gy[p] -= dt * (uy[p] * ax + vy[p] * ay);
+                    }
+                }
+                Integration::Midpoint => {
+                    for p in 0..n {
+                        let (ax, ay) = (gx[p] - by, gy[p] + bx);
+                        let m =
+                            Integration::Midpoint.step_matrix(dt, [-ux[p], -vx[p], -uy[p], -vy[p]]);
+                        gx[p] = m[(0, 0)] * ax + m[(0, 1)] * ay + by;
+                        gy[p] = m[(1, 0)] * ax + m[(1, 1)] * ay - bx;
+                    }
+                }
             }
         }
         Ok(())
@@ -283,6 +296,7 @@ mod tests {
             transfers: transfers.as_ref(),
             dt: 0.0,
             time: 0.0,
+            drift: [&[], &[]],
         };
         for affine in [true, false] {
             let mut rt = ParticleRuntime {
@@ -294,6 +308,7 @@ mod tests {
                 sy: grid.field(Stagger::Node),
                 ws: DepositWorkspace::default(),
                 scratch: Default::default(),
+                integration: Default::default(),
             };
             rt.project(&ctx, &particles, &mut state).unwrap();
             let a = state.vector_potential.as_ref().unwrap();

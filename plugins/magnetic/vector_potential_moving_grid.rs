@@ -747,7 +747,7 @@ impl MagneticRuntime for MovingRuntime {
         &mut self,
         ctx: &MagneticContext,
         _particles: &mut Particles,
-        state: &GridState,
+        _state: &GridState,
     ) -> Result<(), SimulationError> {
         let grid = ctx.grid;
         let m = &mut self.markers;
@@ -760,13 +760,8 @@ impl MagneticRuntime for MovingRuntime {
         let (vx, vy) = &mut self.vel;
         vx.resize(n, 0.0);
         vy.resize(n, 0.0);
-        ctx.transfers.gather(
-            grid,
-            Stagger::Node,
-            (wx, wy),
-            &[&state.node_ul, &state.node_vl],
-            &mut [vx, vy],
-        );
+        ctx.transfers
+            .gather(grid, Stagger::Node, (wx, wy), &ctx.drift, &mut [vx, vy]);
         let dt = ctx.dt;
         m.x.par_iter_mut().zip(&*vx).for_each(|(x, v)| *x += dt * v);
         m.y.par_iter_mut().zip(&*vy).for_each(|(y, v)| *y += dt * v);

@@ -354,6 +354,7 @@ mod tests {
             gamma: 5.0 / 3.0,
             particles_per_cell: 4,
             t_end: 1.0,
+            integration: Default::default(),
         };
         let wave: LinearWave =
             serde_json::from_str(r#"{"wave": "fast", "amplitude": 1e-6}"#).unwrap();

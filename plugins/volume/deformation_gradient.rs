@@ -17,8 +17,10 @@
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Stagger;
 use crate::particles::{Column, Particles};
+use crate::plugin::BuildContext;
 use crate::plugins::volume::{VolumeContext, VolumePieces, VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
+use crate::scenario::Integration;
 use nalgebra::Matrix2;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -41,6 +43,7 @@ pub use crate::plugins::volume::GradientVelocity;
 impl VolumeUpdate for DeformationGradient {
     fn build(
         &self,
+        ctx: &BuildContext,
         particles: &mut Particles,
         initial_volume: &[f64],
     ) -> Result<Option<Box<dyn VolumeRuntime>>, ScenarioError> {
@@ -58,6 +61,7 @@ impl VolumeUpdate for DeformationGradient {
         Ok(Some(Box::new(DeformationRuntime {
             columns: [j[0], j[1], j[2], j[3], det, vol, v0],
             velocity: self.velocity,
+            integration: ctx.integration,
             centred: [Vec::new(), Vec::new()],
             grad: Default::default(),
         })))
@@ -78,6 +82,9 @@ struct DeformationRuntime {
     /// factors `det(I + Δt ∇u)`; V ([`Self::VOLUME`]); V⁰.
     columns: [Column; 7],
     velocity: GradientVelocity,
+    /// The step form of the update (explicit, or Cayley under the midpoint
+    /// integration).
+    integration: Integration,
     /// Time-centred node velocity (x, y).
     centred: [Vec<f64>; 2],
     /// Velocity gradient per particle: ∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y.
@@ -188,16 +195,25 @@ impl VolumePieces for DeformationRuntime {
         let (jdet, vol, v0) = (&mut jdet[..n], &mut vol[..n], &v0[..n]);
         let (gxx, gxy, gyx, gyy) = (&gxx[..n], &gxy[..n], &gyx[..n], &gyy[..n]);
         let mut first_bad = usize::MAX;
-        for i in 0..n {
-            let healthy = update_one(
-                dt,
-                [gxx[i], gxy[i], gyx[i], gyy[i]],
-                [&mut jxx[i], &mut jxy[i], &mut jyx[i], &mut jyy[i]],
-                &mut jdet[i],
-                &mut vol[i],
-                v0[i],
-            );
-            first_bad = first_bad.min(if healthy { usize::MAX } else { i });
+        // The step form chosen once per piece: each loop has its own
+        // (inlined) matrix.
+        macro_rules! pass {
+            ($form:expr) => {
+                for i in 0..n {
+                    let healthy = update_one(
+                        $form.step_matrix(dt, [gxx[i], gxy[i], gyx[i], gyy[i]]),
+                        [&mut jxx[i], &mut jxy[i], &mut jyx[i], &mut jyy[i]],
+                        &mut jdet[i],
+                        &mut vol[i],
+                        v0[i],
+                    );
+                    first_bad = first_bad.min(if healthy { usize::MAX } else { i });
+                }
+            };
+        }
+        match self.integration {
+            Integration::SymplecticEuler => pass!(Integration::SymplecticEuler),
+            Integration::Midpoint => pass!(Integration::Midpoint),
         }
         (first_bad < n).then(|| (first + first_bad, jdet[first_bad]))
     }
@@ -221,19 +237,18 @@ impl VolumePieces for DeformationRuntime {
     }
 }
 
-/// One particle's update: `J ← (I + Δt ∇u) J`, `det J` as the product of
-/// the step factors, `V = V⁰ |det J|`. Returns whether the particle is
-/// healthy: false when the step inverts it.
+/// One particle's update with the step matrix `l` (`I + Δt ∇u`, or its
+/// Cayley form, [`Integration::step_matrix`]): `J ← l J`, `det J` as the
+/// product of the step factors `det l`, `V = V⁰ |det J|`. Returns whether
+/// the particle is healthy: false when the step inverts it.
 #[inline(always)]
 fn update_one(
-    dt: f64,
-    [gxx, gxy, gyx, gyy]: [f64; 4],
+    l: Matrix2<f64>,
     [jxx, jxy, jyx, jyy]: [&mut f64; 4],
     jdet: &mut f64,
     vol: &mut f64,
     v0: f64,
 ) -> bool {
-    let l = Matrix2::new(1.0 + dt * gxx, dt * gxy, dt * gyx, 1.0 + dt * gyy);
     let jm = l * Matrix2::new(*jxx, *jxy, *jyx, *jyy);
     *jxx = jm[(0, 0)];
     *jxy = jm[(0, 1)];
@@ -259,7 +274,8 @@ mod tests {
 
     /// Under a uniform velocity gradient the grid velocity is linear, the
     /// interpolated gradient is exact, and J after n steps is the product of
-    /// the (I + Δt L) factors: det J matches it to round-off.
+    /// the step matrices (I + Δt L, or the Cayley form under the midpoint
+    /// integration): det J matches it to round-off.
     #[test]
     fn determinant_update_exact_for_uniform_deformation() {
         let grid = Grid::new(
@@ -280,7 +296,8 @@ mod tests {
             }
         }
         let v0 = vec![0.01; 50];
-        for order in 1..=3 {
+        let forms = [Integration::SymplecticEuler, Integration::Midpoint];
+        for (order, form) in (1..=3).flat_map(|o| forms.map(|f| (o, f))) {
             let transfers = crate::plugins::kernel::BSpline { order }.build().unwrap();
             let mut q = Particles::default();
             for k in 0..50 {
@@ -296,7 +313,17 @@ mod tests {
             let mut rt = DeformationGradient {
                 velocity: GradientVelocity::EndOfStep,
             }
-            .build(&mut q, &v0)
+            .build(
+                &BuildContext {
+                    grid: &grid,
+                    gamma: 1.4,
+                    particles_per_cell: 4,
+                    t_end: 1.0,
+                    integration: form,
+                },
+                &mut q,
+                &v0,
+            )
             .unwrap()
             .unwrap();
             let dt = 0.05;
@@ -312,12 +339,13 @@ mod tests {
                     velocity_gradient: None,
                 };
                 rt.update(&ctx, &mut q).unwrap();
-                expect = (Matrix2::identity() + dt * lm) * expect;
+                let g = [lm[(0, 0)], lm[(0, 1)], lm[(1, 0)], lm[(1, 1)]];
+                expect = form.step_matrix(dt, g) * expect;
             }
             let vol = q.column(rt.volume_column());
             for &v in vol {
                 let rel = (v - 0.01 * expect.determinant()).abs() / (0.01 * expect.determinant());
-                assert!(rel < 1e-12, "order {order}: relative error {rel}");
+                assert!(rel < 1e-12, "order {order}, {form:?}: relative error {rel}");
             }
         }
     }

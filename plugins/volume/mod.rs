@@ -14,6 +14,7 @@ use crate::checkpoint::{StateError, StateSection};
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Grid;
 use crate::particles::{Column, Particles};
+use crate::plugin::BuildContext;
 use crate::state::GridState;
 use crate::transfer::Transfers;
 use rayon::prelude::*;
@@ -28,6 +29,7 @@ pub trait VolumeUpdate: Send + Sync + Debug {
     /// density is `m_g / ΔV`). `initial_volume[p]` is `V_p^0`.
     fn build(
         &self,
+        ctx: &BuildContext,
         particles: &mut Particles,
         initial_volume: &[f64],
     ) -> Result<Option<Box<dyn VolumeRuntime>>, ScenarioError>;

@@ -2,6 +2,7 @@
 
 use crate::error::ScenarioError;
 use crate::particles::Particles;
+use crate::plugin::BuildContext;
 use crate::plugins::volume::{VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
 use serde::{Deserialize, Serialize};
@@ -15,6 +16,7 @@ pub struct FixedVolume {}
 impl VolumeUpdate for FixedVolume {
     fn build(
         &self,
+        _ctx: &BuildContext,
         _particles: &mut Particles,
         _initial_volume: &[f64],
     ) -> Result<Option<Box<dyn VolumeRuntime>>, ScenarioError> {

@@ -8,8 +8,10 @@
 
 use crate::error::{ScenarioError, SimulationError};
 use crate::particles::{Column, Particles};
+use crate::plugin::BuildContext;
 use crate::plugins::volume::{VolumeContext, VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
+use crate::scenario::Integration;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -24,6 +26,7 @@ pub struct TraceOnly {}
 impl VolumeUpdate for TraceOnly {
     fn build(
         &self,
+        ctx: &BuildContext,
         particles: &mut Particles,
         initial_volume: &[f64],
     ) -> Result<Option<Box<dyn VolumeRuntime>>, ScenarioError> {
@@ -36,6 +39,7 @@ impl VolumeUpdate for TraceOnly {
             v0,
             vol,
             j,
+            integration: ctx.integration,
             div: Vec::new(),
         })))
     }
@@ -53,6 +57,9 @@ struct TraceRuntime {
     v0: Column,
     vol: Column,
     j: Column,
+    /// The step form of the update (explicit, or Cayley under the midpoint
+    /// integration).
+    integration: Integration,
     div: Vec<f64>,
 }
 
@@ -75,7 +82,7 @@ impl VolumeRuntime for TraceRuntime {
             &[&ctx.state.cell_div],
             &mut [&mut self.div],
         );
-        let dt = ctx.dt;
+        let (dt, form) = (ctx.dt, self.integration);
         let (_, [j, vol, v0]) = particles.split_columns_mut([self.j, self.vol, self.v0]);
         let div = &self.div;
         let bad = j
@@ -83,7 +90,7 @@ impl VolumeRuntime for TraceRuntime {
             .zip(vol.par_iter_mut().zip(v0.par_iter()))
             .enumerate()
             .map(|(k, (j, (vol, v0)))| {
-                *j *= 1.0 + dt * div[k];
+                *j *= form.step_factor(dt, div[k]);
                 *vol = *v0 * *j;
                 (!(*j > 0.0 && j.is_finite())).then_some((k, *j))
             })

@@ -5,6 +5,8 @@
 use super::Simulation;
 use crate::error::SimulationError;
 use crate::plugins::magnetic::MagneticContext;
+use crate::plugins::volume::GradientVelocity;
+use crate::scenario::Integration;
 
 /// `∇·B` and magnetic energy of every projected field of a run.
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
@@ -35,6 +37,7 @@ impl Simulation {
             transfers: self.transfers.as_ref(),
             dt: 0.0,
             time: self.time,
+            drift: [&[], &[]],
         };
         m.project(&ctx, &self.particles, &mut self.state)
             .map_err(|mut e| {
@@ -68,11 +71,18 @@ impl Simulation {
         let Some(m) = self.magnetic.as_mut() else {
             return Ok(());
         };
+        let drift = match self.integration {
+            Integration::SymplecticEuler => [&self.state.node_ul[..], &self.state.node_vl],
+            Integration::Midpoint => {
+                GradientVelocity::TimeCentred.node_velocity(&self.state, &mut self.drift)
+            }
+        };
         let ctx = MagneticContext {
             grid: &self.grid,
             transfers: self.transfers.as_ref(),
             dt,
             time: self.time,
+            drift,
         };
         m.advance(&ctx, &mut self.particles, &self.state)
             .map_err(|mut e| {

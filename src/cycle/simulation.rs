@@ -14,7 +14,7 @@ use crate::plugins::grid_solver::GridSolverRuntime;
 use crate::plugins::magnetic::MagneticRuntime;
 use crate::plugins::problem::{Observation, ProblemRuntime};
 use crate::plugins::volume::VolumeRuntime;
-use crate::scenario::{EnergyShare, Scenario};
+use crate::scenario::{EnergyShare, Integration, Scenario};
 use crate::state::{FloorCounts, Floors, GridState};
 use crate::transfer::{DepositWorkspace, Transfers};
 use std::collections::BTreeMap;
@@ -39,6 +39,8 @@ pub struct Simulation {
     pub dt_min: f64,
     /// PIC fraction of the velocity update.
     pub pic_fraction: f64,
+    /// How the step advances the flow in time.
+    pub integration: Integration,
     /// Steps between reorderings of the particles by cell (0: never). The
     /// sort's work arrays are sized when the simulation is built, if this
     /// is not 0 then; set later, the first sort sizes them.
@@ -80,6 +82,9 @@ pub struct Simulation {
     pub(super) deposit_ws: DepositWorkspace,
     pub(super) g2p: G2pWorkspace,
     pub(crate) sort: SortWorkspace,
+    /// The time-centred node velocity the magnetic carriers drift with
+    /// under [`Integration::Midpoint`] (empty otherwise).
+    pub(super) drift: [Vec<f64>; 2],
 }
 
 impl Simulation {
@@ -92,6 +97,7 @@ impl Simulation {
             gamma: scn.eos.gamma,
             particles_per_cell: scn.particles.per_cell,
             t_end: scn.time.t_end,
+            integration: scn.time.integration,
         };
         let transfers = scn.kernel.build()?;
         let problem = scn.problem.build(&ctx)?;
@@ -99,7 +105,7 @@ impl Simulation {
         let (particles, v0) = seeding::seed(scn, &grid, problem.as_ref())?;
         let mut particles = particles;
         let volume = match &scn.volume {
-            Some(v) => v.build(&mut particles, &v0)?,
+            Some(v) => v.build(&ctx, &mut particles, &v0)?,
             None => None,
         };
         let magnetic = match &scn.magnetic {
@@ -128,6 +134,7 @@ impl Simulation {
             dt_growth: scn.time.dt_growth,
             dt_min: scn.time.dt_min,
             pic_fraction: scn.particles.pic_fraction,
+            integration: scn.time.integration,
             sort_every: scn.particles.sort_every,
             energy_share: scn.particles.energy_share,
             heat_kinetic_deficit: scn.particles.heat_kinetic_deficit,
@@ -156,6 +163,7 @@ impl Simulation {
             deposit_ws: DepositWorkspace::default(),
             g2p: G2pWorkspace::default(),
             sort: SortWorkspace::default(),
+            drift: [Vec::new(), Vec::new()],
         };
         sim.size_sort_buffers();
         sim.refresh_grid().map_err(|e| {

@@ -21,7 +21,7 @@ use super::Simulation;
 use crate::buffers::{chunked, pieces_of, recycle};
 use crate::error::SimulationError;
 use crate::particles::{FlowMut, Particles};
-use crate::scenario::EnergyShare;
+use crate::scenario::{EnergyShare, Integration};
 use crate::state::FloorCounts;
 use fields::{FieldNeeds, FieldWork};
 use flip::{healthy, FlipRule};
@@ -177,6 +177,7 @@ impl Simulation {
             dt,
             volume,
             push,
+            centred_drift: self.integration == Integration::Midpoint,
             needs: piece_needs,
             clock: &clock,
         };

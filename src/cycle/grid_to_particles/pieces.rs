@@ -10,6 +10,8 @@ use crate::cycle::push::{push_piece, Moved};
 use crate::cycle::timing::{PassClock, Phase};
 use crate::grid::Grid;
 use crate::plugins::volume::VolumePieces;
+#[cfg(doc)]
+use crate::scenario::Integration;
 use crate::transfer::{PreparedFields, Transfers};
 
 /// Particles per piece of the grid → particle pass: small enough that a
@@ -124,6 +126,9 @@ pub(super) struct PassShared<'a> {
     pub(super) volume: Option<&'a dyn VolumePieces>,
     /// Whether the pieces are moved too.
     pub(super) push: bool,
+    /// Whether the particles drift with the time-centred node velocity
+    /// `(uⁿ + u^L)/2` ([`Integration::Midpoint`]) rather than `u^L`.
+    pub(super) centred_drift: bool,
     pub(super) needs: PieceNeeds,
     pub(super) clock: &'a PassClock,
 }
@@ -206,6 +211,16 @@ impl PassShared<'_> {
             .rule
             .apply(flow, node, [&du[..], dv, de, dq], heat_p)
             .map(|i| start + i);
+        if self.centred_drift {
+            // (uⁿ + u^L)/2 at the particle is u^L − Δu/2 there: the
+            // gather is linear.
+            for (w, d) in ul.iter_mut().zip(&du[..]) {
+                *w -= 0.5 * d;
+            }
+            for (w, d) in vl.iter_mut().zip(&dv[..]) {
+                *w -= 0.5 * d;
+            }
+        }
         let mut volume_bad = None;
         if let Some(vp) = self.volume {
             let [a, b, c, d] = &*local_grad;
