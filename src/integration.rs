@@ -67,6 +67,26 @@ impl Integration {
         }
     }
 
+    /// The change of a vector `x` over `dt` under `dX/dt = L X` (`L` as in
+    /// [`step_matrix`](Self::step_matrix)): `Δt L x`, or `(M − I) x` with
+    /// `M` the Cayley step under [`Integration::Midpoint`].
+    #[inline(always)]
+    pub fn step_increment(self, dt: f64, g: [f64; 4], [x, y]: [f64; 2]) -> [f64; 2] {
+        match self {
+            Integration::SymplecticEuler => {
+                let [gxx, gxy, gyx, gyy] = g;
+                [dt * (gxx * x + gxy * y), dt * (gyx * x + gyy * y)]
+            }
+            Integration::Midpoint => {
+                let m = self.step_matrix(dt, g);
+                [
+                    m[(0, 0)] * x + m[(0, 1)] * y - x,
+                    m[(1, 0)] * x + m[(1, 1)] * y - y,
+                ]
+            }
+        }
+    }
+
     /// The step factor of `dj/dt = d j` over `dt`: `1 + Δt d`, or
     /// `(1 + Δt d/2)/(1 − Δt d/2)` under [`Integration::Midpoint`] (not
     /// positive where the step is too large for the compression, as the
@@ -107,6 +127,20 @@ mod tests {
         ] {
             let r = err(i, 0.02) / err(i, 0.01);
             assert!((r / ratio - 1.0).abs() < 0.05, "{i:?}: error ratio {r}");
+        }
+        // The increment is the step matrix's change of a vector.
+        let x = [0.8, -1.1];
+        for i in [Integration::SymplecticEuler, Integration::Midpoint] {
+            let m = i.step_matrix(0.1, g);
+            let [dx, dy] = i.step_increment(0.1, g, x);
+            let want = [
+                m[(0, 0)] * x[0] + m[(0, 1)] * x[1] - x[0],
+                m[(1, 0)] * x[0] + m[(1, 1)] * x[1] - x[1],
+            ];
+            assert!(
+                (dx - want[0]).abs() < 1e-15 && (dy - want[1]).abs() < 1e-15,
+                "{i:?}"
+            );
         }
         let free = [0.3, -0.7, 0.4, -0.3];
         let det = Integration::Midpoint.step_matrix(0.1, free).determinant();

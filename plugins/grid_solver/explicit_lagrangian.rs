@@ -245,14 +245,36 @@ struct ExplicitRuntime {
     midpoint: bool,
 }
 
-/// Four-node divergence at cell `(i, j)` (storage indices; nodes `(i..=i+1, j..=j+1)`).
+/// Four-node velocity gradient `[∂u/∂x, ∂u/∂y, ∂v/∂x, ∂v/∂y]` at cell
+/// `(i, j)` (storage indices; nodes `(i..=i+1, j..=j+1)`; `hx, hy` are
+/// `1/(2Δx), 1/(2Δy)`).
 #[inline(always)]
-fn divergence(u: &[f64], v: &[f64], nxn: usize, i: usize, j: usize, hx: f64, hy: f64) -> f64 {
+fn velocity_gradient(
+    u: &[f64],
+    v: &[f64],
+    nxn: usize,
+    i: usize,
+    j: usize,
+    hx: f64,
+    hy: f64,
+) -> [f64; 4] {
     let n00 = j * nxn + i;
     let n10 = n00 + 1;
     let n01 = n00 + nxn;
     let n11 = n01 + 1;
-    hx * (u[n10] + u[n11] - u[n00] - u[n01]) + hy * (v[n01] + v[n11] - v[n00] - v[n10])
+    [
+        hx * (u[n10] + u[n11] - u[n00] - u[n01]),
+        hy * (u[n01] + u[n11] - u[n00] - u[n10]),
+        hx * (v[n10] + v[n11] - v[n00] - v[n01]),
+        hy * (v[n01] + v[n11] - v[n00] - v[n10]),
+    ]
+}
+
+/// Four-node divergence at cell `(i, j)`, the trace of [`velocity_gradient`].
+#[inline(always)]
+fn divergence(u: &[f64], v: &[f64], nxn: usize, i: usize, j: usize, hx: f64, hy: f64) -> f64 {
+    let [ux, _, _, vy] = velocity_gradient(u, v, nxn, i, j, hx, hy);
+    ux + vy
 }
 
 impl GridSolverRuntime for ExplicitRuntime {
@@ -504,12 +526,7 @@ impl GridSolverRuntime for ExplicitRuntime {
                         // The half-step field of the Lagrangian cell,
                         // dB/dt = (B·∇)u − B ∇·u with the cell's ∇uⁿ.
                         let (i, j) = (k % nxc, k / nxc);
-                        let n00 = j * nxn + i;
-                        let (n10, n01, n11) = (n00 + 1, n00 + nxn, n00 + nxn + 1);
-                        let uy = hy * (u[n01] + u[n11] - u[n00] - u[n10]);
-                        let vx = hx * (v[n10] + v[n11] - v[n00] - v[n01]);
-                        let ux = hx * (u[n10] + u[n11] - u[n00] - u[n01]);
-                        let vy = hy * (v[n01] + v[n11] - v[n00] - v[n10]);
+                        let [ux, uy, vx, vy] = velocity_gradient(u, v, nxn, i, j, hx, hy);
                         (bx, by) = (
                             bx + half * (by * uy - bx * vy),
                             by + half * (bx * vx - by * ux),

@@ -262,22 +262,12 @@ impl MagneticRuntime for MomentRuntime {
         );
         let dt = ctx.dt;
         let (_, [bx, by]) = particles.split_columns_mut(self.cols);
-        match self.integration {
-            Integration::SymplecticEuler => {
-                for p in 0..n {
-                    let (x, y) = (bx[p], by[p]);
-                    bx[p] = x + dt * (ux[p] * x + uy[p] * y);
-                    by[p] = y + dt * (vx[p] * x + vy[p] * y);
-                }
-            }
-            Integration::Midpoint => {
-                for p in 0..n {
-                    let m = Integration::Midpoint.step_matrix(dt, [ux[p], uy[p], vx[p], vy[p]]);
-                    let (x, y) = (bx[p], by[p]);
-                    bx[p] = m[(0, 0)] * x + m[(0, 1)] * y;
-                    by[p] = m[(1, 0)] * x + m[(1, 1)] * y;
-                }
-            }
+        let form = self.integration;
+        for p in 0..n {
+            let (x, y) = (bx[p], by[p]);
+            let [dx, dy] = form.step_increment(dt, [ux[p], uy[p], vx[p], vy[p]], [x, y]);
+            bx[p] = x + dx;
+            by[p] = y + dy;
         }
         Ok(())
     }

@@ -215,23 +215,13 @@ impl MagneticRuntime for ParticleRuntime {
         if let Some(cols) = self.grad {
             // g = ∇Ā, ∇A = g + (−B̄_y, B̄_x); dg/dt = −(∇u)ᵀ ∇A.
             let (_, [gx, gy]) = particles.split_columns_mut(cols);
-            match self.integration {
-                Integration::SymplecticEuler => {
-                    for p in 0..n {
-                        let (ax, ay) = (gx[p] - by, gy[p] + bx);
-                        gx[p] -= dt * (ux[p] * ax + vx[p] * ay);
-                        gy[p] -= dt * (uy[p] * ax + vy[p] * ay);
-                    }
-                }
-                Integration::Midpoint => {
-                    for p in 0..n {
-                        let (ax, ay) = (gx[p] - by, gy[p] + bx);
-                        let m =
-                            Integration::Midpoint.step_matrix(dt, [-ux[p], -vx[p], -uy[p], -vy[p]]);
-                        gx[p] = m[(0, 0)] * ax + m[(0, 1)] * ay + by;
-                        gy[p] = m[(1, 0)] * ax + m[(1, 1)] * ay - bx;
-                    }
-                }
+            let form = self.integration;
+            for p in 0..n {
+                let (ax, ay) = (gx[p] - by, gy[p] + bx);
+                let l = [-ux[p], -vx[p], -uy[p], -vy[p]];
+                let [dx, dy] = form.step_increment(dt, l, [ax, ay]);
+                gx[p] += dx;
+                gy[p] += dy;
             }
         }
         Ok(())
