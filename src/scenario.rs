@@ -106,6 +106,14 @@ pub struct ParticleSpec {
     /// PIC fraction of the velocity update (0: pure FLIP, 1: pure PIC).
     #[serde(default)]
     pub pic_fraction: f64,
+    /// Carry an affine velocity matrix `C_p` on every particle (Jiang et
+    /// al. 2015): each particle deposits the momentum `m_p (u_p + C_p (x_n
+    /// − x_p))` on node `n`, and takes `C_p` back from the grid's velocity
+    /// moments at the end of the step. With `pic_fraction` 1 this is APIC;
+    /// with 0, FLIP increments with affine deposits. Needs a kernel whose
+    /// second moment is constant (B-spline of order 2 or 3). Default false.
+    #[serde(default)]
+    pub affine: bool,
     /// How a cell's pressure work is shared among its particles.
     #[serde(default)]
     pub energy_share: EnergyShare,

@@ -785,6 +785,18 @@ fn bad_plugin_option_is_rejected_before_any_output() {
 }
 
 #[test]
+fn affine_transfer_with_the_linear_kernel_is_rejected() {
+    let tmp = TempDir::new().unwrap();
+    check_and_run_fail(
+        &tmp,
+        &sod_path(),
+        &["--set", "kernel.order=1", "--set", "particles.affine=true"],
+        &["particles.affine", "second moment", "kernel.order 2 or 3"],
+        "particles.affine with the linear kernel",
+    );
+}
+
+#[test]
 fn one_sided_periodic_boundary_is_rejected() {
     let tmp = TempDir::new().unwrap();
     check_and_run_fail(

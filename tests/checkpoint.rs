@@ -128,7 +128,7 @@ fn run(cwd: &Path, scenario: &str, sets: &[&str], dir: &Path, extra: &[&str]) ->
 /// the drift's peak noise.
 #[test]
 fn a_stopped_and_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
-    let cases: [(&str, &[&str], u64, &[&str]); 5] = [
+    let cases: [(&str, &[&str], u64, &[&str]); 6] = [
         (
             "field_loop.json",
             &[
@@ -174,6 +174,18 @@ fn a_stopped_and_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
                 "output.every=0.1",
             ],
             11,
+            &[],
+        ),
+        (
+            "orszag_tang.json",
+            &[
+                "grid.nx=32",
+                "grid.ny=32",
+                "time.t_end=0.1",
+                "output.every=0.05",
+                "particles.affine=true",
+            ],
+            9,
             &[],
         ),
         (

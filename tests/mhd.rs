@@ -550,3 +550,31 @@ fn midpoint_integration_is_second_order_on_the_fast_wave() {
     let lag = error(&runs[2], "phase_speed_rel_error").abs();
     assert!(lag < 3.5e-3, "phase speed error {lag}");
 }
+
+/// The affine velocity transfer (`particles.affine`: each particle carries
+/// `C_p`, deposits `m_p (u_p + C_p (x_n − x_p))` and takes `C_p` back from
+/// the grid's velocity moments) removes most of the transfer's smoothing
+/// from the fast linear wave. At 64×32 the shipped FLIP update has RMS L1
+/// 2.77e-7 and a 0.99 amplitude; with the affine part, FLIP increments give
+/// 1.64e-7 and APIC (`pic_fraction` 1) 1.68e-7: both under 0.7 of FLIP's
+/// error, where PIC alone (1.59e-6, amplitude 0.52) is above five times it.
+/// The affine momentum's share of the grid's kinetic energy goes to the
+/// particles as heat, so energy stays at round-off in every variant.
+#[test]
+fn affine_transfer_cuts_the_fast_wave_error() {
+    let wave = |extra: &[&str]| {
+        let mut o = vec!["grid.nx=64", "grid.ny=32"];
+        o.extend_from_slice(extra);
+        let s = run_scenario("linear_wave.json", &o);
+        assert_conserved(&s, &format!("{extra:?}"), 1e-12, 1e-15);
+        error(&s, "rms_l1")
+    };
+    let flip = wave(&[]);
+    let affine = wave(&["particles.affine=true"]);
+    let apic = wave(&["particles.affine=true", "particles.pic_fraction=1"]);
+    let pic = wave(&["particles.pic_fraction=1"]);
+    assert!(
+        affine < 0.7 * flip && apic < 0.7 * flip && pic > 5.0 * flip,
+        "FLIP {flip}, affine FLIP {affine}, APIC {apic}, PIC {pic}"
+    );
+}

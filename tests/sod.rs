@@ -94,3 +94,31 @@ fn volume_normalised_pressure_opens_a_void_at_the_contact() {
     assert!(paper < 0.05, "paper's pressure: min fill {paper}");
     assert!(energy > 0.4, "energy pressure: min fill {energy}");
 }
+
+/// The affine velocity transfer through a shock and a contact: each
+/// particle's own affine momentum's share of the grid's kinetic-energy gain
+/// is its heat, so total energy stays at round-off (with the outflow
+/// booked) for FLIP increments with affine deposits and for APIC; and both
+/// are more accurate than the shipped FLIP at 256 cells (measured density
+/// L1 4.92e-3 and 4.66e-3 against 5.45e-3, 0.90 and 0.86 of it; Athena++
+/// 2.1e-3). The bound, 0.95 of FLIP's, keeps half the smaller gain as
+/// margin.
+#[test]
+fn affine_transfer_keeps_energy_exact_through_shocks() {
+    let flip = error(&run_scenario("sod.json", &["grid.nx=256"]), "density_l1");
+    for extra in [
+        &["particles.affine=true"][..],
+        &["particles.affine=true", "particles.pic_fraction=1"],
+    ] {
+        let mut o = vec!["grid.nx=256"];
+        o.extend_from_slice(extra);
+        let s = run_scenario("sod.json", &o);
+        let c = &s.conservation;
+        assert!(c.energy_rel.abs() < 1e-12, "{extra:?}: {c:?}");
+        let l1 = error(&s, "density_l1");
+        assert!(
+            l1 < 0.95 * flip,
+            "{extra:?}: density L1 {l1} against FLIP's {flip}"
+        );
+    }
+}

@@ -82,6 +82,7 @@ impl Spline1D for Linear {
 
 impl Spline1D for Quadratic {
     const SUPPORT: usize = 3;
+    const SECOND_MOMENT: Option<f64> = Some(0.25);
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
         scalar::<Self>(xi, 1.0)
@@ -104,6 +105,7 @@ impl Spline1D for Quadratic {
 
 impl Spline1D for Cubic {
     const SUPPORT: usize = 4;
+    const SECOND_MOMENT: Option<f64> = Some(1.0 / 3.0);
     #[inline(always)]
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]) {
         scalar::<Self>(xi, 1.0)
@@ -264,6 +266,50 @@ mod tests {
         fd::<Linear>();
         fd::<Quadratic>();
         fd::<Cubic>();
+    }
+
+    /// The second moment each kernel declares is `Σ_i W(ξ − i) (i − ξ)²` at
+    /// every position (to round-off), and the linear B-spline, whose moment
+    /// `t(1 − t)` varies, declares none. The first moment is zero for all.
+    #[test]
+    fn declared_second_moments_are_the_weights_moments() {
+        fn moments<S: Spline1D>(xi: f64) -> (f64, f64) {
+            let (base, w, _) = S::eval(xi);
+            (0..S::SUPPORT).fold((0.0, 0.0), |(m1, m2), a| {
+                let r = (base + a as isize) as f64 - xi;
+                (m1 + w[a] * r, m2 + w[a] * r * r)
+            })
+        }
+        fn check<S: Spline1D>() -> Vec<f64> {
+            (0..200)
+                .map(|k| {
+                    let xi = 3.0 + k as f64 * 0.013_7;
+                    let (m1, m2) = moments::<S>(xi);
+                    assert!(
+                        m1.abs() < 1e-14,
+                        "support {} at {xi}: first moment {m1}",
+                        S::SUPPORT
+                    );
+                    m2
+                })
+                .collect()
+        }
+        for (m2, declared) in [
+            (check::<Quadratic>(), Quadratic::SECOND_MOMENT),
+            (check::<Cubic>(), Cubic::SECOND_MOMENT),
+        ] {
+            let d = declared.expect("declared");
+            assert!(m2.iter().all(|m| (m - d).abs() < 1e-14), "{d}: {m2:?}");
+        }
+        let linear = check::<Linear>();
+        assert_eq!(Linear::SECOND_MOMENT, None);
+        let spread =
+            linear.iter().cloned().fold(0.0, f64::max) - linear.iter().cloned().fold(1.0, f64::min);
+        assert!(spread > 0.2, "the linear moment t(1 - t) varies: {spread}");
+        assert_eq!(
+            BSpline { order: 2 }.build().unwrap().second_moment(),
+            Some(0.25)
+        );
     }
 
     /// P2G then G2P of a field that is constant or linear in x and y is exact,

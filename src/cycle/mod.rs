@@ -19,6 +19,7 @@
 //! built ([`plan`]), with the same bits either way. Every phase is timed
 //! into [`PhaseTimes`] through one helper ([`timing`]).
 
+pub(crate) mod affine;
 pub mod grid_to_particles;
 pub mod lagrangian;
 pub mod magnetic;

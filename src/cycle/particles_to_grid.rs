@@ -1,4 +1,5 @@
-//! Particles → grid: mass and momentum to the nodes; mass, internal energy
+//! Particles → grid: mass and momentum (with the affine part, where the
+//! particles carry one) to the nodes; mass, internal energy
 //! and (with a volume update) volume to the cells; then the primitive
 //! fields.
 
@@ -14,18 +15,41 @@ impl Simulation {
         let p = &self.particles;
         let s = &mut self.state;
         let pos = (p.x.as_slice(), p.y.as_slice());
-        self.transfers.deposit(
-            &self.grid,
-            Stagger::Node,
-            pos,
-            &[
-                Source::plain(&p.m),
-                Source::scaled(&p.u, &p.m),
-                Source::scaled(&p.v, &p.m),
-            ],
-            &mut [&mut s.node_mass, &mut s.node_u, &mut s.node_v],
-            &mut self.deposit_ws,
-        );
+        let node_sources = [
+            Source::plain(&p.m),
+            Source::scaled(&p.u, &p.m),
+            Source::scaled(&p.v, &p.m),
+        ];
+        let node_outs = [&mut s.node_mass[..], &mut s.node_u, &mut s.node_v];
+        match self.affine.as_mut() {
+            None => self.transfers.deposit(
+                &self.grid,
+                Stagger::Node,
+                pos,
+                &node_sources,
+                &mut { node_outs },
+                &mut self.deposit_ws,
+            ),
+            Some(a) => {
+                // With the affine momentum's six, in one pass.
+                let (affine_sources, affine_outs) = a.deposit_parts(&self.grid, p);
+                let mut sources = [node_sources[0]; 9];
+                sources[..3].copy_from_slice(&node_sources);
+                sources[3..].copy_from_slice(&affine_sources);
+                let [m, u, v] = node_outs;
+                let [a0, a1, a2, a3, a4, a5] = affine_outs;
+                let mut outs = [m, u, v, a0, a1, a2, a3, a4, a5];
+                self.transfers.deposit(
+                    &self.grid,
+                    Stagger::Node,
+                    pos,
+                    &sources,
+                    &mut outs,
+                    &mut self.deposit_ws,
+                );
+                a.combine(&self.grid, &mut s.node_u, &mut s.node_v);
+            }
+        }
         // Cells: mass and internal energy, and the particle volume when a
         // volume update keeps one.
         let (volume, nc) = match (self.volume.as_ref(), s.cell_volume.as_mut()) {

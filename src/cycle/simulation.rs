@@ -1,6 +1,7 @@
 //! The simulation: its state, how it is assembled from a scenario, and the
 //! step that runs the cycle's phases in order.
 
+use super::affine::Affine;
 use super::grid_to_particles::G2pWorkspace;
 use super::magnetic::MagneticRecord;
 use super::plan::{StepPlan, VolumePlacement};
@@ -39,6 +40,9 @@ pub struct Simulation {
     pub dt_min: f64,
     /// PIC fraction of the velocity update.
     pub pic_fraction: f64,
+    /// The affine velocity transfer, when the particles carry one
+    /// (`particles.affine`; fixed at build: it owns particle columns).
+    pub(crate) affine: Option<Affine>,
     /// How the step advances the flow in time.
     pub integration: Integration,
     /// Steps between reorderings of the particles by cell (0: never). The
@@ -119,6 +123,11 @@ impl Simulation {
                 "add a magnetic strategy, e.g. \"magnetic\": {\"type\": \"vector_potential_moving_grid\"}",
             ));
         }
+        let affine = scn
+            .particles
+            .affine
+            .then(|| Affine::build(&grid, transfers.as_ref(), &mut particles))
+            .transpose()?;
         let state = GridState::new(&grid, volume.is_some(), magnetic.is_some());
         let plan = StepPlan::for_scene(
             volume.as_deref(),
@@ -134,6 +143,7 @@ impl Simulation {
             dt_growth: scn.time.dt_growth,
             dt_min: scn.time.dt_min,
             pic_fraction: scn.particles.pic_fraction,
+            affine,
             integration: scn.time.integration,
             sort_every: scn.particles.sort_every,
             energy_share: scn.particles.energy_share,

@@ -14,6 +14,12 @@ pub trait Spline1D: Send + Sync + Debug + 'static {
     /// of rows from the lowest and highest particle.
     fn eval(xi: f64) -> (isize, [f64; 4], [f64; 4]);
 
+    /// The weights' second moment about the particle, `Σ_i W(ξ − i) (i − ξ)²`
+    /// in cells², where it is the same for every `ξ` (a B-spline of degree
+    /// two or more: `(degree + 1)/12`); `None` otherwise. The affine
+    /// velocity transfer (`particles.affine`) divides by it.
+    const SECOND_MOMENT: Option<f64> = None;
+
     /// [`Self::eval`] of several grid coordinates at once (the lanes of a
     /// vector register), the base index as a whole number held as a float.
     /// The transfers call this one. By default it calls `eval` lane by

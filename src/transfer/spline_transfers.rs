@@ -69,6 +69,10 @@ impl<S: Spline1D> Transfers for SplineTransfers<S> {
         S::SUPPORT
     }
 
+    fn second_moment(&self) -> Option<f64> {
+        S::SECOND_MOMENT
+    }
+
     fn deposit(
         &self,
         grid: &Grid,

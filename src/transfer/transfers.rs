@@ -10,6 +10,13 @@ use std::fmt::Debug;
 pub trait Transfers: Send + Sync + Debug {
     /// Points per axis in the stencil.
     fn support(&self) -> usize;
+    /// The weights' second moment about the particle per axis, in cells²,
+    /// where it does not depend on the particle's position
+    /// ([`Spline1D::SECOND_MOMENT`](super::Spline1D::SECOND_MOMENT));
+    /// `None` (the default) otherwise.
+    fn second_moment(&self) -> Option<f64> {
+        None
+    }
     /// Deposits: `out[k][g] = Σ_p source_k[p] W(x_p - x_g)` over storage points `g`
     /// (ghost layers included; the caller folds them). Overwrites `out`.
     ///

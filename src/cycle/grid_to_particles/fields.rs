@@ -1,7 +1,8 @@
 //! The grid fields the grid → particle pass interpolates, made ready once
 //! per step: the node velocity and its increments (with, for a volume
 //! update, the velocity it differentiates), the heat owed to the
-//! particles, and the cells' work per unit energy or mass.
+//! particles, the affine transfer's velocity moments, and the cells' work
+//! per unit energy or mass.
 
 use crate::grid::{Grid, Stagger};
 use crate::plugins::volume::GradientVelocity;
@@ -21,6 +22,10 @@ pub(crate) struct FieldWork {
     pub(super) heat_nodes: Vec<f64>,
     /// The time-centred node velocity, when that is the one differentiated.
     centred: [Vec<f64>; 2],
+    /// The affine transfer's moment fields: `x u`, `y u`, `x v`, `y v` of
+    /// the end-of-step velocity, then (with the kinetic heat) of its
+    /// increments.
+    moments: [Vec<f64>; 8],
     /// The node and cell fields, prepared.
     pub(super) node_fields: PreparedFields,
     pub(super) cell_fields: PreparedFields,
@@ -38,6 +43,10 @@ pub(super) struct NodeLayout {
     pub(super) gradients: usize,
     /// The heat field, if there is one.
     pub(super) heat_at: Option<usize>,
+    /// The first of the affine transfer's moment fields, if any: four of
+    /// the velocity, then four of its increments where there is kinetic
+    /// heat.
+    pub(super) moments_at: Option<usize>,
 }
 
 /// What decides the fields of one step.
@@ -50,6 +59,9 @@ pub(super) struct FieldNeeds {
     pub(super) kinetic_heat: bool,
     /// How a cell's pressure work is shared among its particles.
     pub(super) energy_share: EnergyShare,
+    /// The point the affine transfer's coordinates are measured from, when
+    /// the particles carry one.
+    pub(super) affine: Option<[f64; 2]>,
 }
 
 /// Prepares the node and cell fields of the pass into `w`.
@@ -83,11 +95,29 @@ pub(super) fn prepare(
     // velocity (differentiated, its values not asked for: a lane group of
     // its own or shared with the heat, as the kernel lays them out) and
     // the heat, as present.
-    let mut fields: [&[f64]; 7] = [
+    let nm = if heat { 8 } else { 4 };
+    if let Some(centre) = needs.affine {
+        let from = [
+            &s.node_ul[..],
+            &s.node_vl[..],
+            &s.node_du[..],
+            &s.node_dv[..],
+        ];
+        super::super::affine::moment_fields(grid, centre, &from[..nm / 2], &mut w.moments[..nm]);
+    }
+    let mut fields: [&[f64]; 15] = [
         &s.node_ul,
         &s.node_vl,
         &s.node_du,
         &s.node_dv,
+        &[],
+        &[],
+        &[],
+        &[],
+        &[],
+        &[],
+        &[],
+        &[],
         &[],
         &[],
         &[],
@@ -105,6 +135,13 @@ pub(super) fn prepare(
     if extra_heat {
         fields[nf] = &w.heat_nodes;
         nf += 1;
+    }
+    let moments_at = needs.affine.map(|_| nf);
+    if moments_at.is_some() {
+        for m in &w.moments[..nm] {
+            fields[nf] = m;
+            nf += 1;
+        }
     }
     transfers.prepare(grid, Stagger::Node, &fields[..nf], &mut w.node_fields);
     // The cell's work goes to its particles: the pressure part either in
@@ -125,6 +162,7 @@ pub(super) fn prepare(
         grad_from,
         gradients: if needs.gradient.is_some() { 2 } else { 0 },
         heat_at,
+        moments_at,
     }
 }
 

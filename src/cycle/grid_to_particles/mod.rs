@@ -20,7 +20,7 @@ use super::timing::{PassClock, Phase};
 use super::Simulation;
 use crate::buffers::{chunked, pieces_of, recycle};
 use crate::error::SimulationError;
-use crate::particles::{FlowMut, Particles};
+use crate::particles::{Column, FlowMut, Particles};
 use crate::scenario::{EnergyShare, Integration};
 use crate::state::FloorCounts;
 use fields::{FieldNeeds, FieldWork};
@@ -42,6 +42,9 @@ pub(crate) struct G2pWorkspace {
     grad: [Vec<f64>; 4],
     /// Which particles stay, for the push.
     pub(super) keep: Vec<bool>,
+    /// The plugin columns the pieces update: the volume update's, then the
+    /// affine transfer's.
+    columns: Vec<Column>,
     fields: FieldWork,
     /// The pool size and piece needs every thread's piece buffers were
     /// last sized for.
@@ -89,6 +92,8 @@ impl Simulation {
             .volume
             .as_ref()
             .and_then(|v| v.wants_velocity_gradient());
+        let centre = self.affine.as_ref().map(|a| a.centre);
+        let rule_affine = self.affine.as_ref().map(|a| a.rule());
         let w = &mut self.g2p;
         // The node velocity at the particles, for the push: in each piece's
         // own buffer when the moves are fused, else whole arrays; the
@@ -112,6 +117,7 @@ impl Simulation {
             gradient,
             kinetic_heat: self.heat_kinetic_deficit,
             energy_share: self.energy_share,
+            affine: centre,
         };
         let layout = fields::prepare(grid, transfers, s, needs, &mut w.fields);
         let rule = FlipRule {
@@ -120,19 +126,28 @@ impl Simulation {
             adiabatic: self.energy_share == EnergyShare::Adiabatic,
             kinetic_heat: self.heat_kinetic_deficit,
         };
-        let piece_needs = (layout.heat_at.is_some(), volume.is_some(), push);
+        let moments = match (rule_affine.is_some(), self.heat_kinetic_deficit) {
+            (false, _) => 0,
+            (true, false) => 4,
+            (true, true) => 8,
+        };
+        let piece_needs = (layout.heat_at.is_some(), volume.is_some(), push, moments);
         size_every_thread(piece_needs, &mut w.pieces_sized);
         // The lists of pieces (recycled: no allocation once grown).
         let mut vcols = recycle(std::mem::take(&mut w.volume_columns));
         let mut pieces: Vec<Piece> = recycle(std::mem::take(&mut w.pieces));
         let mut piece_columns = recycle(std::mem::take(&mut w.piece_columns));
-        let volume_columns = volume.map_or(&[][..], |v| v.columns());
+        // The volume update's columns, then the affine transfer's.
+        w.columns.clear();
+        w.columns
+            .extend_from_slice(volume.map_or(&[][..], |v| v.columns()));
+        if let Some(a) = &self.affine {
+            w.columns.extend_from_slice(&a.columns);
+        }
         let FlowMut {
             position: [px, py],
             flow: [pu, pv, pe],
-        } = self
-            .particles
-            .flow_and_columns_mut(volume_columns, &mut vcols);
+        } = self.particles.flow_and_columns_mut(&w.columns, &mut vcols);
         w.keep.clear();
         w.keep.resize(if push { n } else { 0 }, true);
         {
@@ -178,6 +193,7 @@ impl Simulation {
             volume,
             push,
             centred_drift: self.integration == Integration::Midpoint,
+            affine: rule_affine,
             needs: piece_needs,
             clock: &clock,
         };

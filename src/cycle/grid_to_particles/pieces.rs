@@ -6,6 +6,7 @@
 use super::fields::NodeLayout;
 use super::flip::FlipRule;
 use crate::buffers::with_reusable;
+use crate::cycle::affine::AffineRule;
 use crate::cycle::push::{push_piece, Moved};
 use crate::cycle::timing::{PassClock, Phase};
 use crate::grid::Grid;
@@ -31,8 +32,9 @@ pub(super) type Piece<'a> = (
 );
 
 /// Which of a piece's buffers a step needs: the heat, the gradient of a
-/// volume update done in the piece, the node velocity of moves done there.
-pub(super) type PieceNeeds = (bool, bool, bool);
+/// volume update done in the piece, the node velocity of moves done there,
+/// and how many moment fields the affine transfer gathers (0, 4 or 8).
+pub(super) type PieceNeeds = (bool, bool, bool, usize);
 
 thread_local! {
     /// This thread's increments of the grid → particle pass, kept from step
@@ -54,13 +56,15 @@ struct PieceIncrements {
     grad: [Vec<f64>; 4],
     ul: Vec<f64>,
     vl: Vec<f64>,
+    /// The affine transfer's gathered moments (see `NodeLayout::moments_at`).
+    moments: [Vec<f64>; 8],
 }
 
 impl PieceIncrements {
     /// Sized for a piece of `len` particles and the pass's needs. Sized
     /// once for a whole piece on every thread ([`size_every_thread`]), the
     /// buffers never grow again.
-    fn resize(&mut self, len: usize, (heat, grad, push): PieceNeeds) {
+    fn resize(&mut self, len: usize, (heat, grad, push, moments): PieceNeeds) {
         for a in [&mut self.du, &mut self.dv, &mut self.de, &mut self.dq] {
             a.resize(len, 0.0);
         }
@@ -70,6 +74,9 @@ impl PieceIncrements {
         }
         for a in [&mut self.ul, &mut self.vl] {
             a.resize(if push { len } else { 0 }, 0.0);
+        }
+        for (k, m) in self.moments.iter_mut().enumerate() {
+            m.resize(if k < moments { len } else { 0 }, 0.0);
         }
     }
 }
@@ -129,6 +136,9 @@ pub(super) struct PassShared<'a> {
     /// Whether the particles drift with the time-centred node velocity
     /// `(uⁿ + u^L)/2` ([`Integration::Midpoint`]) rather than `u^L`.
     pub(super) centred_drift: bool,
+    /// The affine transfer, when the particles carry one: its columns are
+    /// the four after the volume update's in each piece's columns.
+    pub(super) affine: Option<AffineRule>,
     pub(super) needs: PieceNeeds,
     pub(super) clock: &'a PassClock,
 }
@@ -164,6 +174,7 @@ impl PassShared<'_> {
             grad: local_grad,
             ul: ul_p,
             vl: vl_p,
+            moments,
         } = inc;
         let (ul, vl) = if self.push {
             (&mut ul_p[..], &mut vl_p[..])
@@ -171,9 +182,17 @@ impl PassShared<'_> {
             (ul, vl)
         };
         {
-            let mut vals: [&mut [f64]; 7] = [ul, vl, du, dv, &mut [], &mut [], &mut []];
+            let mut vals: [&mut [f64]; 15] = Default::default();
+            [vals[0], vals[1], vals[2], vals[3]] = [&mut *ul, &mut *vl, &mut *du, &mut *dv];
             if let Some(h) = layout.heat_at {
                 vals[h] = heat_p;
+            }
+            if let Some(at) = layout.moments_at {
+                for (k, m) in moments.iter_mut().enumerate() {
+                    if !m.is_empty() {
+                        vals[at + k] = m;
+                    }
+                }
             }
             // The gradient into this piece's buffers for a volume update
             // done here, else into the whole arrays.
@@ -204,6 +223,14 @@ impl PassShared<'_> {
             &mut [],
             &mut [],
         );
+        let (vcols, affine_columns) =
+            vcols.split_at_mut(vcols.len() - if self.affine.is_some() { 4 } else { 0 });
+        let m = moments.each_ref().map(|m| m.as_slice());
+        if let (Some(a), false) = (self.affine, m[4].is_empty()) {
+            let c = std::array::from_fn(|k| &*affine_columns[k]);
+            let mk = [m[4], m[5], m[6], m[7]];
+            a.heat([&*x, &*y], c, [&du[..], &dv[..]], mk, heat_p);
+        }
         let flow = [&mut *u, &mut *v, &mut *e];
         let node = [&*ul, &*vl];
         // (The heat buffer is empty where there is no heat.)
@@ -211,6 +238,17 @@ impl PassShared<'_> {
             .rule
             .apply(flow, node, [&du[..], dv, de, dq], heat_p)
             .map(|i| start + i);
+        if let Some(a) = self.affine {
+            let [c0, c1, c2, c3] = affine_columns else {
+                unreachable!("four columns of C_p")
+            };
+            a.update(
+                [&*x, &*y],
+                [&*ul, &*vl],
+                [m[0], m[1], m[2], m[3]],
+                [c0, c1, c2, c3],
+            );
+        }
         if self.centred_drift {
             // (uⁿ + u^L)/2 at the particle is u^L − Δu/2 there: the
             // gather is linear.
