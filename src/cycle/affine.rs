@@ -15,8 +15,9 @@
 //!   `D = M Δx²` per axis, `M` the kernel's constant second moment
 //!   ([`Transfers::second_moment`](crate::transfer::Transfers::second_moment)).
 //!   An affine velocity field then goes through a whole transfer exactly,
-//!   for any particle positions, and the transfers conserve angular
-//!   momentum (the paper's §5).
+//!   for any particle positions; with `pic_fraction` 1 (APIC) the
+//!   transfers also conserve angular momentum (the paper's §5), which FLIP
+//!   increments and blends do not promise.
 //! - Energy: the grid's kinetic-energy gain owed to particle `p` gains
 //!   `Σ_n W_pn (C_p (x_n − x_p))·Δu_n` from its affine momentum; with
 //!   `heat_kinetic_deficit` that part joins the particle's own heat
@@ -87,8 +88,9 @@ impl Affine {
 
     /// The six deposit sources of the affine momentum (per component, `m
     /// C·x̂`, `m C·ŷ` and `m C x_p`) and the node arrays they go to, for
-    /// the particles' node deposit to take with its own (one pass over the
-    /// particles' stencils); [`Affine::combine`] then makes the momentum.
+    /// the particles' node deposit to take with its own (one call, whose
+    /// stencils are computed once per particle); [`Affine::combine`] then
+    /// makes the momentum.
     pub(super) fn deposit_parts<'a>(
         &'a mut self,
         grid: &Grid,

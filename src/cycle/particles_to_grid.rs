@@ -31,7 +31,8 @@ impl Simulation {
                 &mut self.deposit_ws,
             ),
             Some(a) => {
-                // With the affine momentum's six, in one pass.
+                // With the affine momentum's six, in one call (two batches
+                // of the deposit's eight lanes).
                 let (affine_sources, affine_outs) = a.deposit_parts(&self.grid, p);
                 let mut sources = [node_sources[0]; 9];
                 sources[..3].copy_from_slice(&node_sources);

@@ -78,7 +78,8 @@ fn flip_piece<const ADIABATIC: bool, const HEAT: bool>(
         if HEAT {
             // Kinetic deficit: the grid's gain ½ Σ W |Δu_n|² + u·Δu minus
             // the particle's own, never negative for pure FLIP (Jensen),
-            // summing to the grid's exactly.
+            // summing to the grid's exactly. (The affine transfer's share,
+            // of either sign, is already in `heat`.)
             let own_gain = 0.5 * (u[i] * u[i] + v[i] * v[i] - u0 * u0 - v0 * v0);
             gain += u0 * du[i] + v0 * dv[i] - own_gain;
         }

@@ -50,8 +50,9 @@ pub(crate) struct G2pWorkspace {
     /// last sized for.
     pieces_sized: Option<(usize, PieceNeeds)>,
     /// The pass's lists of column pieces, kept empty between steps (see
-    /// [`crate::buffers::recycle`]): the volume update's columns, the
-    /// pieces, and the volume columns of every piece.
+    /// [`crate::buffers::recycle`]): the plugin columns the pieces update
+    /// (the volume update's, then the affine transfer's), the pieces, and
+    /// those columns of every piece.
     volume_columns: Vec<&'static mut [f64]>,
     pieces: Vec<Piece<'static>>,
     piece_columns: Vec<&'static mut [f64]>,
@@ -70,8 +71,9 @@ impl Simulation {
     /// they found, for [`Simulation::finish_push`].
     ///
     /// On an error the state is a partial step, further on than the
-    /// phases one after the other would leave it: the volume columns of
-    /// every piece have been advanced, and with fused moves every piece
+    /// phases one after the other would leave it: the volume columns (and
+    /// the affine transfer's `C_p`) of every piece have been advanced, and
+    /// with fused moves every piece
     /// without a failed particle has moved (the error itself, and the failed
     /// particle's position in it, are those of the phases one after the
     /// other).

@@ -145,7 +145,8 @@ pub(super) struct PassShared<'a> {
 
 impl PassShared<'_> {
     /// Runs piece `c` (particles from `c * G2P_PIECE` on), with its slices
-    /// and the volume update's columns, on this thread's increments (fresh
+    /// and its plugin columns (the volume update's, then the affine
+    /// transfer's), on this thread's increments (fresh
     /// ones when this thread is already inside a piece: one run while it
     /// waited inside a user kernel's parallel gather).
     pub(super) fn run(&self, c: usize, piece: Piece, vcols: &mut [&mut [f64]]) -> PieceOutcome {
