@@ -4,9 +4,10 @@
 //!
 //! - Particles → grid: node `n` receives the momentum
 //!   `Σ_p W_pn m_p (u_p + C_p (x_n − x_p))`. Written as
-//!   `x_n Σ W m C·x̂ + y_n Σ W m C·ŷ − Σ W m C x_p` it is three more plain
-//!   deposits per component, combined on every storage point before the
-//!   ghost layers fold (coordinates from the domain's centre, so that the
+//!   `Σ W m (u_p − C_p x_p) + x_n Σ W m C·x̂ + y_n Σ W m C·ŷ` it is the
+//!   momentum deposit of a shifted velocity and two more plain deposits
+//!   per component, combined on every storage point before the ghost
+//!   layers fold (coordinates from the domain's centre, so that the
 //!   combination loses at most `n ε` of the affine part, `n` the cells
 //!   along the axis).
 //! - Grid → particles: `C_p = B_p D⁻¹` with the moments
@@ -45,11 +46,12 @@ pub(crate) struct Affine {
     pub(super) centre: [f64; 2],
     /// The x coordinate of every storage column of nodes, from the centre.
     node_x: Vec<f64>,
-    /// Per particle, `C x_p` for each velocity component (deposit sources).
+    /// Per particle, `u_p − C_p x̂_p` for each velocity component (the
+    /// momentum deposit's sources).
     lever: [Vec<f64>; 2],
-    /// The six extra node deposits: for `u`, then for `v`, the sums of
-    /// `m C·x̂`, `m C·ŷ` and `m C x_p`.
-    nodes: [Vec<f64>; 6],
+    /// The four extra node deposits: the sums of `m C·x̂` and `m C·ŷ` for
+    /// `u`, then for `v`.
+    nodes: [Vec<f64>; 4],
 }
 
 impl Affine {
@@ -86,24 +88,31 @@ impl Affine {
         })
     }
 
-    /// The six deposit sources of the affine momentum (per component, `m
-    /// C·x̂`, `m C·ŷ` and `m C x_p`) and the node arrays they go to, for
-    /// the particles' node deposit to take with its own (one call, whose
-    /// stencils are computed once per particle); [`Affine::combine`] then
-    /// makes the momentum.
+    /// The node deposit's sources with the affine transfer, but for the
+    /// mass: the momenta `m (u_p − C_p x̂_p)` per component, then `m C·x̂`
+    /// and `m C·ŷ` of each (`x̂` from the domain's centre), with the four
+    /// node arrays the last go to; [`Affine::combine`] then adds
+    /// `x̂_n Σ m C·x̂ + ŷ_n Σ m C·ŷ` to the momenta. Seven sources with
+    /// the mass: one batch of the deposit's eight lanes.
     pub(super) fn deposit_parts<'a>(
         &'a mut self,
         grid: &Grid,
         p: &'a Particles,
-    ) -> ([Source<'a>; 6], [&'a mut [f64]; 6]) {
+    ) -> ([Source<'a>; 6], [&'a mut [f64]; 4]) {
         let [xc, yc] = self.centre;
         let c = self.columns.map(|k| p.column(k));
-        for (lever, [cx, cy]) in self.lever.iter_mut().zip([[c[0], c[1]], [c[2], c[3]]]) {
+        let flow = [p.u.as_slice(), p.v.as_slice()];
+        for ((lever, [cx, cy]), u) in self
+            .lever
+            .iter_mut()
+            .zip([[c[0], c[1]], [c[2], c[3]]])
+            .zip(flow)
+        {
             lever.clear();
             lever.par_extend(
-                (p.x.as_slice(), p.y.as_slice(), cx, cy)
+                (p.x.as_slice(), p.y.as_slice(), cx, cy, u)
                     .into_par_iter()
-                    .map(|(x, y, a, b)| a * (x - xc) + b * (y - yc)),
+                    .map(|(x, y, a, b, u)| u - (a * (x - xc) + b * (y - yc))),
             );
         }
         let len = grid.len(Stagger::Node);
@@ -113,36 +122,37 @@ impl Affine {
         let m = p.m.as_slice();
         let [lu, lv] = &self.lever;
         let sources = [
+            Source::scaled(lu, m),
+            Source::scaled(lv, m),
             Source::scaled(c[0], m),
             Source::scaled(c[1], m),
-            Source::scaled(lu, m),
             Source::scaled(c[2], m),
             Source::scaled(c[3], m),
-            Source::scaled(lv, m),
         ];
-        let [a, b, d, e, f, g] = &mut self.nodes;
-        (sources, [a, b, d, e, f, g])
+        let [a, b, e, f] = &mut self.nodes;
+        (sources, [a, b, e, f])
     }
 
-    /// Adds the affine momentum `Σ_p W m_p C_p (x_n − x_p)`, from the
-    /// deposits of [`Affine::deposit_parts`], to the node momenta `mu`,
-    /// `mv` on every storage point (before the ghost layers fold, as the
-    /// plain deposits).
+    /// Adds `x̂_n Σ W m C·x̂ + ŷ_n Σ W m C·ŷ`, from the deposits of
+    /// [`Affine::deposit_parts`], to the node momenta `mu`, `mv` on every
+    /// storage point (before the ghost layers fold, as the plain
+    /// deposits): with the deposited `Σ W m (u_p − C_p x̂_p)` they make
+    /// `Σ_p W m_p (u_p + C_p (x_n − x_p))`.
     pub(super) fn combine(&self, grid: &Grid, mu: &mut [f64], mv: &mut [f64]) {
         let yc = self.centre[1];
         let (nxs, xs) = (self.node_x.len(), &self.node_x[..]);
-        let [a, b, d, e, f, g] = &self.nodes;
+        let [a, b, e, f] = &self.nodes;
         mu.par_chunks_exact_mut(nxs)
             .zip(mv.par_chunks_exact_mut(nxs))
             .enumerate()
             .for_each(|(j, (ru, rv))| {
                 let y = grid.y.position(j, Stagger::Node) - yc;
                 let r = j * nxs..(j + 1) * nxs;
-                let (a, b, d) = (&a[r.clone()], &b[r.clone()], &d[r.clone()]);
-                let (e, f, g) = (&e[r.clone()], &f[r.clone()], &g[r]);
+                let (a, b) = (&a[r.clone()], &b[r.clone()]);
+                let (e, f) = (&e[r.clone()], &f[r]);
                 for i in 0..nxs {
-                    ru[i] += xs[i] * a[i] + y * b[i] - d[i];
-                    rv[i] += xs[i] * e[i] + y * f[i] - g[i];
+                    ru[i] += xs[i] * a[i] + y * b[i];
+                    rv[i] += xs[i] * e[i] + y * f[i];
                 }
             });
     }
@@ -302,18 +312,22 @@ mod tests {
                     Source::scaled(&p.u, &p.m),
                     Source::scaled(&p.v, &p.m),
                 ];
-                t.deposit(
-                    &grid,
-                    Stagger::Node,
-                    (&p.x, &p.y),
-                    &plain,
-                    &mut [mass, mu, mv],
-                    ws,
-                );
-                if let Some(aff) = aff {
-                    let (s, mut o) = aff.deposit_parts(&grid, &p);
-                    t.deposit(&grid, Stagger::Node, (&p.x, &p.y), &s, &mut o, ws);
-                    aff.combine(&grid, mu, mv);
+                match aff {
+                    None => t.deposit(
+                        &grid,
+                        Stagger::Node,
+                        (&p.x, &p.y),
+                        &plain,
+                        &mut [mass, mu, mv],
+                        ws,
+                    ),
+                    Some(aff) => {
+                        let (s, [a, b, e, f]) = aff.deposit_parts(&grid, &p);
+                        let sources = [plain[0], s[0], s[1], s[2], s[3], s[4], s[5]];
+                        let mut outs: [&mut [f64]; 7] = [mass, mu, mv, a, b, e, f];
+                        t.deposit(&grid, Stagger::Node, (&p.x, &p.y), &sources, &mut outs, ws);
+                        aff.combine(&grid, mu, mv);
+                    }
                 }
                 grid.fold(Stagger::Node, mass, None);
                 grid.fold(Stagger::Node, mu, Some(0));

@@ -31,15 +31,14 @@ impl Simulation {
                 &mut self.deposit_ws,
             ),
             Some(a) => {
-                // With the affine momentum's six, in one call (two batches
-                // of the deposit's eight lanes).
-                let (affine_sources, affine_outs) = a.deposit_parts(&self.grid, p);
-                let mut sources = [node_sources[0]; 9];
-                sources[..3].copy_from_slice(&node_sources);
-                sources[3..].copy_from_slice(&affine_sources);
+                // The momenta of the shifted velocity and the affine
+                // transfer's four, in one call (one batch of the deposit's
+                // eight lanes).
+                let (affine_sources, [a0, a1, a2, a3]) = a.deposit_parts(&self.grid, p);
+                let mut sources = [node_sources[0]; 7];
+                sources[1..].copy_from_slice(&affine_sources);
                 let [m, u, v] = node_outs;
-                let [a0, a1, a2, a3, a4, a5] = affine_outs;
-                let mut outs = [m, u, v, a0, a1, a2, a3, a4, a5];
+                let mut outs = [m, u, v, a0, a1, a2, a3];
                 self.transfers.deposit(
                     &self.grid,
                     Stagger::Node,
