@@ -40,10 +40,8 @@ const COLUMNS: [&str; 4] = ["affine.c_xx", "affine.c_xy", "affine.c_yx", "affine
 pub(crate) struct Affine {
     /// The columns of `C_p` (in the order of [`COLUMNS`]).
     pub(super) columns: [Column; 4],
-    /// `1/(M Δx²)` and `1/(M Δy²)`: `D⁻¹` per axis.
-    pub(super) inverse_moment: [f64; 2],
-    /// The point coordinates are measured from (the domain's centre).
-    pub(super) centre: [f64; 2],
+    /// The constants the grid → particle pieces need.
+    pub(super) rule: AffineRule,
     /// The x coordinate of every storage column of nodes, from the centre.
     node_x: Vec<f64>,
     /// Per particle, `u_p − C_p x̂_p` for each velocity component (the
@@ -75,11 +73,13 @@ impl Affine {
         ];
         Ok(Affine {
             columns: COLUMNS.map(|name| particles.add_column(name, 0.0)),
-            inverse_moment: [
-                1.0 / (m * grid.x.d * grid.x.d),
-                1.0 / (m * grid.y.d * grid.y.d),
-            ],
-            centre,
+            rule: AffineRule {
+                inverse_moment: [
+                    1.0 / (m * grid.x.d * grid.x.d),
+                    1.0 / (m * grid.y.d * grid.y.d),
+                ],
+                centre,
+            },
             node_x: (0..grid.x.len(Stagger::Node))
                 .map(|i| grid.x.position(i, Stagger::Node) - centre[0])
                 .collect(),
@@ -99,7 +99,7 @@ impl Affine {
         grid: &Grid,
         p: &'a Particles,
     ) -> ([Source<'a>; 6], [&'a mut [f64]; 4]) {
-        let [xc, yc] = self.centre;
+        let [xc, yc] = self.rule.centre;
         let c = self.columns.map(|k| p.column(k));
         let flow = [p.u.as_slice(), p.v.as_slice()];
         for ((lever, [cx, cy]), u) in self
@@ -139,7 +139,7 @@ impl Affine {
     /// deposits): with the deposited `Σ W m (u_p − C_p x̂_p)` they make
     /// `Σ_p W m_p (u_p + C_p (x_n − x_p))`.
     pub(super) fn combine(&self, grid: &Grid, mu: &mut [f64], mv: &mut [f64]) {
-        let yc = self.centre[1];
+        let yc = self.rule.centre[1];
         let (nxs, xs) = (self.node_x.len(), &self.node_x[..]);
         let [a, b, e, f] = &self.nodes;
         mu.par_chunks_exact_mut(nxs)
@@ -170,8 +170,9 @@ pub(super) fn moment_fields(
     let nxs = grid.x.len(Stagger::Node);
     for (f, pair) in fields.iter().zip(out.chunks_exact_mut(2)) {
         let [fx, fy] = pair else { unreachable!() };
+        // (Every value is written below: the arrays keep their length
+        // from step to step and are not zeroed first.)
         for o in [&mut *fx, &mut *fy] {
-            o.clear();
             o.resize(f.len(), 0.0);
         }
         fx.par_chunks_exact_mut(nxs)
@@ -192,20 +193,10 @@ pub(super) fn moment_fields(
 /// What a piece needs of the affine transfer.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct AffineRule {
-    /// `D⁻¹` per axis.
+    /// `1/(M Δx²)` and `1/(M Δy²)`: `D⁻¹` per axis.
     pub(super) inverse_moment: [f64; 2],
-    /// The point coordinates are measured from.
+    /// The point coordinates are measured from (the domain's centre).
     pub(super) centre: [f64; 2],
-}
-
-impl Affine {
-    /// The constants a piece of the grid → particle pass needs.
-    pub(super) fn rule(&self) -> AffineRule {
-        AffineRule {
-            inverse_moment: self.inverse_moment,
-            centre: self.centre,
-        }
-    }
 }
 
 impl AffineRule {
@@ -359,7 +350,7 @@ mod tests {
                 grid.fill(Stagger::Node, f, Some(0));
             }
             let mut moments = vec![Vec::new(); 4];
-            moment_fields(&grid, aff.centre, &[&mu, &mv], &mut moments);
+            moment_fields(&grid, aff.rule.centre, &[&mu, &mv], &mut moments);
             let n = p.len();
             let mut out = vec![vec![0.0; n]; 6];
             let [ul, vl, m0, m1, m2, m3] = &mut out[..] else {
@@ -385,7 +376,7 @@ mod tests {
                 unreachable!()
             };
             let m = [&out[2][..], &out[3], &out[4], &out[5]];
-            aff.rule()
+            aff.rule
                 .update([&p.x, &p.y], [&out[0], &out[1]], m, [c0, c1, c2, c3]);
             for k in 0..n {
                 assert!((out[0][k] - p.u[k]).abs() < 1e-12 && (out[1][k] - p.v[k]).abs() < 1e-12);

@@ -47,6 +47,8 @@ pub(super) struct NodeLayout {
     /// the velocity, then four of its increments where there is kinetic
     /// heat.
     pub(super) moments_at: Option<usize>,
+    /// How many moment fields there are (0, 4 or 8).
+    pub(super) moments: usize,
 }
 
 /// What decides the fields of one step.
@@ -95,7 +97,11 @@ pub(super) fn prepare(
     // velocity (differentiated, its values not asked for: a lane group of
     // its own or shared with the heat, as the kernel lays them out) and
     // the heat, as present.
-    let nm = if heat { 8 } else { 4 };
+    let nm = match (needs.affine, heat) {
+        (None, _) => 0,
+        (Some(_), false) => 4,
+        (Some(_), true) => 8,
+    };
     if let Some(centre) = needs.affine {
         let from = [
             &s.node_ul[..],
@@ -163,6 +169,7 @@ pub(super) fn prepare(
         gradients: if needs.gradient.is_some() { 2 } else { 0 },
         heat_at,
         moments_at,
+        moments: nm,
     }
 }
 

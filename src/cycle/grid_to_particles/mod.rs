@@ -94,8 +94,7 @@ impl Simulation {
             .volume
             .as_ref()
             .and_then(|v| v.wants_velocity_gradient());
-        let centre = self.affine.as_ref().map(|a| a.centre);
-        let rule_affine = self.affine.as_ref().map(|a| a.rule());
+        let rule_affine = self.affine.as_ref().map(|a| a.rule);
         let w = &mut self.g2p;
         // The node velocity at the particles, for the push: in each piece's
         // own buffer when the moves are fused, else whole arrays; the
@@ -119,7 +118,7 @@ impl Simulation {
             gradient,
             kinetic_heat: self.heat_kinetic_deficit,
             energy_share: self.energy_share,
-            affine: centre,
+            affine: rule_affine.map(|r| r.centre),
         };
         let layout = fields::prepare(grid, transfers, s, needs, &mut w.fields);
         let rule = FlipRule {
@@ -128,12 +127,12 @@ impl Simulation {
             adiabatic: self.energy_share == EnergyShare::Adiabatic,
             kinetic_heat: self.heat_kinetic_deficit,
         };
-        let moments = match (rule_affine.is_some(), self.heat_kinetic_deficit) {
-            (false, _) => 0,
-            (true, false) => 4,
-            (true, true) => 8,
-        };
-        let piece_needs = (layout.heat_at.is_some(), volume.is_some(), push, moments);
+        let piece_needs = (
+            layout.heat_at.is_some(),
+            volume.is_some(),
+            push,
+            layout.moments,
+        );
         size_every_thread(piece_needs, &mut w.pieces_sized);
         // The lists of pieces (recycled: no allocation once grown).
         let mut vcols = recycle(std::mem::take(&mut w.volume_columns));
