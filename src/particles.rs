@@ -18,6 +18,27 @@ pub use sort::SortWorkspace;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Column(usize);
 
+/// How a plugin column's value is shared when a particle is split into
+/// children ([`Particles::split`]), so that what the column carries is
+/// conserved: a specific quantity (per unit mass) is copied, a field
+/// sampled at the particle continued linearly to each child's place. (The
+/// volume update's columns, which describe the particle's domain, are the
+/// update's to set: [`VolumeRuntime::split_child`](crate::plugins::volume::VolumeRuntime::split_child).)
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Share {
+    /// Copied to every child (a quantity per unit mass, or a property of
+    /// the material). The default.
+    #[default]
+    Intensive,
+    /// `value + g · δ` at a child displaced by `δ`, with `g` the two
+    /// columns holding the value's gradient (which are copied): the
+    /// mass-weighted mean over the children is the parent's value.
+    Linear {
+        /// The columns of `∂/∂x` and `∂/∂y`.
+        gradient: [Column; 2],
+    },
+}
+
 mod sealed {
     pub trait Sealed {}
     impl Sealed for usize {}
@@ -68,6 +89,7 @@ pub struct Particles {
     pub e: ColumnBuf,
     names: Vec<&'static str>,
     extra: Vec<ColumnBuf>,
+    shares: Vec<Share>,
 }
 
 impl Default for Particles {
@@ -81,6 +103,7 @@ impl Default for Particles {
             e: ColumnBuf::with_class(5),
             names: Vec::new(),
             extra: Vec::new(),
+            shares: Vec::new(),
         }
     }
 }
@@ -115,7 +138,63 @@ impl Particles {
         let mut c = ColumnBuf::with_class(self.free_class());
         c.resize(self.len(), value);
         self.extra.push(c);
+        self.shares.push(Share::Intensive);
         Column(self.extra.len() - 1)
+    }
+
+    /// Declares how a plugin column is shared when a particle is split
+    /// (columns are [`Share::Intensive`] unless declared otherwise).
+    pub fn set_share(&mut self, c: Column, share: Share) {
+        if let Share::Linear { gradient } = share {
+            assert!(
+                gradient.iter().all(|g| g.0 < self.extra.len() && *g != c),
+                "set_share: a linear column's gradient is two other columns of the store"
+            );
+        }
+        self.shares[c.0] = share;
+    }
+
+    /// Splits particle `k` into `offsets.len()` children of equal mass at
+    /// `x_k + δ` for each `δ` of `offsets`: the first replaces particle `k`,
+    /// the others are appended. Velocity and specific energy are copied,
+    /// and each plugin column is shared as declared ([`Share`]). So when
+    /// the offsets sum to zero, mass, momentum, kinetic and internal
+    /// energy, the centre of mass, angular momentum and every
+    /// mass-weighted column's total are the parent's (to round-off: the
+    /// mass is divided, not re-summed).
+    /// Positions are not wrapped or checked against the domain; that is
+    /// the caller's.
+    pub fn split(&mut self, k: usize, offsets: &[[f64; 2]]) {
+        let n = offsets.len();
+        assert!(n >= 1 && k < self.len(), "split: particle {k} into {n}");
+        let (x, y) = (self.x[k], self.y[k]);
+        let (u, v, e) = (self.u[k], self.v[k], self.e[k]);
+        let m = self.m[k] / n as f64;
+        let parent: Vec<f64> = self.extra.iter().map(|c| c[k]).collect();
+        for (i, d) in offsets.iter().enumerate() {
+            let place = |c: &mut ColumnBuf, value: f64| {
+                if i == 0 {
+                    c[k] = value;
+                } else {
+                    c.push(value);
+                }
+            };
+            place(&mut self.x, x + d[0]);
+            place(&mut self.y, y + d[1]);
+            place(&mut self.u, u);
+            place(&mut self.v, v);
+            place(&mut self.m, m);
+            place(&mut self.e, e);
+            for (c, (share, &value)) in self.extra.iter_mut().zip(self.shares.iter().zip(&parent)) {
+                let value = match *share {
+                    Share::Intensive => value,
+                    Share::Linear { gradient: [gx, gy] } => {
+                        value + parent[gx.0] * d[0] + parent[gy.0] * d[1]
+                    }
+                };
+                place(c, value);
+            }
+        }
     }
 
     /// Names and values of every plugin column, in creation order.
@@ -124,6 +203,11 @@ impl Particles {
             .iter()
             .copied()
             .zip(self.extra.iter().map(|c| c.as_slice()))
+    }
+
+    /// The handle of the plugin column named `name`, if there is one.
+    pub fn find_column(&self, name: &str) -> Option<Column> {
+        self.names.iter().position(|n| *n == name).map(Column)
     }
 
     /// A plugin column.
@@ -369,6 +453,30 @@ pub struct FluidView<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_split_shares_each_column_as_declared() {
+        let mut p = Particles::default();
+        p.push(0.5, 0.5, 1.0, -2.0, 0.8, 3.0);
+        p.push(0.1, 0.2, 0.0, 0.0, 1.0, 1.0);
+        let tag = p.add_column("tag", 7.0);
+        let a = p.add_column("a", 2.0);
+        let g = [p.add_column("gx", 0.5), p.add_column("gy", -4.0)];
+        p.set_share(a, Share::Linear { gradient: g });
+        let offsets = [[0.1, 0.0], [-0.1, 0.0], [0.0, 0.05], [0.0, -0.05]];
+        p.split(0, &offsets);
+        assert_eq!(p.len(), 5);
+        // The parent's place is the first child's; the others are appended.
+        for (k, d) in [0, 2, 3, 4].into_iter().zip(offsets) {
+            assert_eq!((p.x[k], p.y[k]), (0.5 + d[0], 0.5 + d[1]));
+            assert_eq!((p.u[k], p.v[k], p.m[k], p.e[k]), (1.0, -2.0, 0.2, 3.0));
+            assert_eq!(p.column(tag)[k], 7.0);
+            assert_eq!(p.column(a)[k], 2.0 + 0.5 * d[0] - 4.0 * d[1]);
+            assert_eq!((p.column(g[0])[k], p.column(g[1])[k]), (0.5, -4.0));
+        }
+        // The other particle is untouched.
+        assert_eq!((p.x[1], p.m[1], p.column(a)[1]), (0.1, 1.0, 2.0));
+    }
 
     #[test]
     fn retain_and_permute_move_plugin_columns_too() {

@@ -134,6 +134,24 @@ pub struct ParticleSpec {
     /// particles' indices in the snapshots.
     #[serde(default = "default_sort_every")]
     pub sort_every: u64,
+    /// Split particles where the flow opens a void (absent: never).
+    #[serde(default)]
+    pub split: Option<SplitSpec>,
+}
+
+/// `particles.split`: after every push, each occupied cell holding fewer
+/// than `min_per_cell` particles has its largest particles split, of those
+/// larger than a `1/min_per_cell` share of the cell: each into four
+/// children of a quarter of its mass at the centres of the quarters of its
+/// domain (the volume update's deformed lattice cell), enough of them to
+/// make up the shortfall if the children stay in the cell. Mass, momentum,
+/// energy, volume and the magnetic moments are conserved exactly. Needs a
+/// volume update (src/cycle/split.rs; docs/findings.md, section 4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SplitSpec {
+    /// The fewest particles an occupied cell may hold (2 to 256).
+    pub min_per_cell: usize,
 }
 
 fn default_sort_every() -> u64 {
@@ -492,6 +510,16 @@ impl Scenario {
                 ),
                 "use fewer cells or fewer particles per cell",
             ));
+        }
+        if let Some(split) = self.particles.split {
+            let n = split.min_per_cell;
+            if !(2..=256).contains(&n) {
+                return Err(ScenarioError::invalid(
+                    "particles.split.min_per_cell",
+                    format!("is {n}: needs 2 to 256 (an occupied cell always holds at least 1)"),
+                    "use e.g. 4, or remove \"split\"",
+                ));
+            }
         }
         let jitter = self.particles.jitter;
         if !(0.0..1.0).contains(&jitter) {

@@ -128,7 +128,7 @@ fn run(cwd: &Path, scenario: &str, sets: &[&str], dir: &Path, extra: &[&str]) ->
 /// the drift's peak noise.
 #[test]
 fn a_stopped_and_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
-    let cases: [(&str, &[&str], u64, &[&str]); 6] = [
+    let cases: [(&str, &[&str], u64, &[&str]); 7] = [
         (
             "field_loop.json",
             &[
@@ -199,6 +199,17 @@ fn a_stopped_and_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
             7,
             &[],
         ),
+        (
+            "einfeldt.json",
+            &[
+                "grid.nx=128",
+                "time.t_end=0.03",
+                "output.every=0.01",
+                "particles.split={\"min_per_cell\":3}",
+            ],
+            17,
+            &[],
+        ),
     ];
     for (scenario, sets, stop, resume_args) in cases {
         let tmp = TempDir::new().unwrap();
@@ -227,6 +238,19 @@ fn a_stopped_and_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
         assert_eq!(s["status"], "stopped", "{scenario}");
         assert_eq!(s["steps"], stop, "{scenario}");
         assert_eq!(s["checkpoint"]["step"], stop, "{scenario}");
+        let splits = sets.iter().any(|s| s.starts_with("particles.split"));
+        assert_eq!(
+            s["health"]["particles_split"].is_u64(),
+            splits,
+            "{scenario}"
+        );
+        if let Some(at_stop) = s["health"]["particles_split"].as_u64() {
+            let total = summary(&a)["health"]["particles_split"].as_u64().unwrap();
+            assert!(
+                at_stop > 0 && total > at_stop,
+                "{scenario}: {at_stop} splits by the stop, {total} in all"
+            );
+        }
         assert!(
             summary(&a)["steps"].as_u64().unwrap() > stop + 5,
             "{scenario}: the run goes on well past the stop"

@@ -21,7 +21,7 @@
 
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Stagger;
-use crate::particles::{Column, Particles};
+use crate::particles::{Column, Particles, Share};
 use crate::plugin::BuildContext;
 use crate::plugins::magnetic::field_setup;
 use crate::plugins::magnetic::{MagneticContext, MagneticRuntime, MagneticStrategy};
@@ -73,6 +73,8 @@ impl MagneticStrategy for ParticlePotential {
             }
             particles.column_mut(gx).copy_from_slice(&vx);
             particles.column_mut(gy).copy_from_slice(&vy);
+            // A split child takes the potential's Taylor expansion at its place.
+            particles.set_share(col, Share::Linear { gradient: [gx, gy] });
             Some([gx, gy])
         } else {
             None

@@ -60,6 +60,7 @@ impl VolumeUpdate for DeformationGradient {
         let det = particles.add_column("J_det", 1.0);
         Ok(Some(Box::new(DeformationRuntime {
             columns: [j[0], j[1], j[2], j[3], det, vol, v0],
+            aspect: ctx.grid.x.d / ctx.grid.y.d,
             velocity: self.velocity,
             integration: ctx.integration,
             centred: [Vec::new(), Vec::new()],
@@ -81,6 +82,8 @@ struct DeformationRuntime {
     /// J (xx, xy, yx, yy); `det J`, accumulated as the product of the step
     /// factors `det(I + Δt ∇u)`; V ([`Self::VOLUME`]); V⁰.
     columns: [Column; 7],
+    /// `Δx/Δy`: the shape of the particles' lattice cells at the start.
+    aspect: f64,
     velocity: GradientVelocity,
     /// The step form of the update (explicit, or Cayley under the midpoint
     /// integration).
@@ -119,6 +122,34 @@ impl DeformationRuntime {
 impl VolumeRuntime for DeformationRuntime {
     fn volume_column(&self) -> Column {
         self.columns[Self::VOLUME]
+    }
+
+    /// `J_k` applied to a rectangle of area `V⁰_k` shaped as a grid cell
+    /// (the particle's cell of the seeding lattice): the half-axes are the
+    /// columns of `J_k` times the rectangle's half-sides.
+    fn domain_axes(&self, particles: &Particles, k: usize) -> Option<[[f64; 2]; 2]> {
+        let [jxx, jxy, jyx, jyy, _, _, v0] = self.columns.map(|c| particles.column(c)[k]);
+        let (hx, hy) = (
+            0.5 * (v0 * self.aspect).sqrt(),
+            0.5 * (v0 / self.aspect).sqrt(),
+        );
+        Some([[hx * jxx, hx * jyx], [hy * jxy, hy * jyy]])
+    }
+
+    /// `J ← s J`, so the child's domain is `s` applied to its parent's;
+    /// `det J` and `V` scale by `det s` (`V⁰` is kept: `V = V⁰ det J`
+    /// still holds).
+    fn split_child(&self, particles: &mut Particles, k: usize, s: [[f64; 2]; 2]) {
+        let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
+        let (_, [jxx, jxy, jyx, jyy, jdet, vol]) =
+            particles.split_columns_mut(std::array::from_fn(|i| self.columns[i]));
+        let (a, b, c, d) = (jxx[k], jxy[k], jyx[k], jyy[k]);
+        jxx[k] = s[0][0] * a + s[0][1] * c;
+        jxy[k] = s[0][0] * b + s[0][1] * d;
+        jyx[k] = s[1][0] * a + s[1][1] * c;
+        jyy[k] = s[1][0] * b + s[1][1] * d;
+        jdet[k] *= det;
+        vol[k] *= det;
     }
 
     fn wants_velocity_gradient(&self) -> Option<GradientVelocity> {

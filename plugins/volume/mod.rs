@@ -113,6 +113,21 @@ pub trait VolumeRuntime: Send + Sync + Debug {
     fn wants_velocity_gradient(&self) -> Option<GradientVelocity> {
         None
     }
+    /// The half-axes `[a, b]` of particle `k`'s domain, the parallelogram
+    /// `x_k + s a + t b` (`s, t ∈ [−1, 1]`) its material fills: where a
+    /// split places the children (at the centres of its four quarters).
+    /// The default is `None`: the split then takes a square of the
+    /// particle's share of its cell.
+    fn domain_axes(&self, _particles: &Particles, _k: usize) -> Option<[[f64; 2]; 2]> {
+        None
+    }
+    /// Makes particle `k`'s columns describe one of the children of a
+    /// split, whose domain is its parent's mapped by `s` (row-major, `det s`
+    /// the child's share of the parent's volume) about the child's centre:
+    /// the children's volumes then sum to the parent's. The split copied
+    /// the parent's columns into the child before. The default does
+    /// nothing (for an update that keeps no volume of its own).
+    fn split_child(&self, _particles: &mut Particles, _k: usize, _s: [[f64; 2]; 2]) {}
     /// Updates the particle volumes from the grid velocity gradient.
     fn update(
         &mut self,

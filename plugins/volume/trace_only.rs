@@ -36,6 +36,7 @@ impl VolumeUpdate for TraceOnly {
         particles.column_mut(vol).copy_from_slice(initial_volume);
         let j = particles.add_column("J", 1.0);
         Ok(Some(Box::new(TraceRuntime {
+            aspect: ctx.grid.x.d / ctx.grid.y.d,
             v0,
             vol,
             j,
@@ -54,6 +55,8 @@ register_plugin!(
 
 #[derive(Debug)]
 struct TraceRuntime {
+    /// `Δx/Δy`: the shape of the particles' lattice cells at the start.
+    aspect: f64,
     v0: Column,
     vol: Column,
     j: Column,
@@ -66,6 +69,24 @@ struct TraceRuntime {
 impl VolumeRuntime for TraceRuntime {
     fn volume_column(&self) -> Column {
         self.vol
+    }
+
+    /// A rectangle of area `V_k` shaped as a grid cell (the update keeps
+    /// no shape: a split child's is the cell's again).
+    fn domain_axes(&self, particles: &Particles, k: usize) -> Option<[[f64; 2]; 2]> {
+        let v = particles.column(self.vol)[k];
+        let (hx, hy) = (
+            0.5 * (v * self.aspect).sqrt(),
+            0.5 * (v / self.aspect).sqrt(),
+        );
+        Some([[hx, 0.0], [0.0, hy]])
+    }
+
+    /// `V` and `j` scale by `det s` (`V⁰` is kept: `V = V⁰ j` still holds).
+    fn split_child(&self, particles: &mut Particles, k: usize, s: [[f64; 2]; 2]) {
+        let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
+        particles.column_mut(self.vol)[k] *= det;
+        particles.column_mut(self.j)[k] *= det;
     }
 
     fn update(

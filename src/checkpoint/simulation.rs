@@ -33,6 +33,9 @@ impl Simulation {
             ],
         );
         sim.put_f64s("phases", &self.phases.to_array());
+        if let Some(s) = &self.split {
+            sim.put_u64("particles_split", s.splits);
+        }
         if let Some(r) = &self.magnetic_record {
             sim.put_u64("magnetic_projections", r.projections);
             sim.put_f64s(
@@ -128,6 +131,9 @@ impl Simulation {
                 .try_into()
                 .expect("nine values"),
         );
+        if let Some(split) = self.split.as_mut() {
+            split.splits = s.u64("particles_split").map_err(sim_err)?;
+        }
         if let Some(r) = self.magnetic_record.as_mut() {
             let [max_now, l2_now, max_rel, l2_rel, energy_initial, energy] = s
                 .f64s_of_len("magnetic_record", 6)

@@ -11,7 +11,9 @@
 //! 5. [`grid_to_particles`]: FLIP increments of velocity and energy;
 //! 6. [`volume`]: the particle volumes follow the flow;
 //! 7. [`magnetic`] again: the strategy carries its field with the flow;
-//! 8. [`push`]: particles move with the grid velocity; boundaries.
+//! 8. [`push`]: particles move with the grid velocity; boundaries;
+//! 9. [`split`]: particles of cells the flow has emptied are split (when
+//!    the scene asks for it).
 //!
 //! Grid → particles works on pieces of particles small enough to stay in
 //! cache, and the volume update and the push's moves can run on each piece
@@ -27,6 +29,7 @@ pub mod particles_to_grid;
 pub mod plan;
 pub mod push;
 pub mod simulation;
+pub mod split;
 pub mod time_step;
 pub mod timing;
 pub mod volume;

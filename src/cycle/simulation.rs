@@ -6,6 +6,7 @@ use super::grid_to_particles::G2pWorkspace;
 use super::magnetic::MagneticRecord;
 use super::plan::{StepPlan, VolumePlacement};
 use super::push::Outflowed;
+use super::split::Splitter;
 use super::timing::{Phase, PhaseTimes};
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::{Boundary, Grid, Stagger};
@@ -49,6 +50,8 @@ pub struct Simulation {
     /// sort's work arrays are sized when the simulation is built, if this
     /// is not 0 then; set later, the first sort sizes them.
     pub sort_every: u64,
+    /// Particle splitting, when the scene asks for it (`particles.split`).
+    pub(crate) split: Option<Splitter>,
     /// How a cell's pressure work is shared among its particles.
     pub energy_share: EnergyShare,
     /// Whether any side is an outflow (open) boundary.
@@ -123,6 +126,13 @@ impl Simulation {
                 "add a magnetic strategy, e.g. \"magnetic\": {\"type\": \"vector_potential_moving_grid\"}",
             ));
         }
+        if scn.particles.split.is_some() && volume.is_none() {
+            return Err(ScenarioError::invalid(
+                "particles.split",
+                "needs a volume update: a split divides the particle's domain, which only a volume update keeps",
+                "add \"volume\": {\"type\": \"deformation_gradient\"} (or \"trace_only\"), or remove \"split\"",
+            ));
+        }
         let affine = scn
             .particles
             .affine
@@ -146,6 +156,7 @@ impl Simulation {
             affine,
             integration: scn.time.integration,
             sort_every: scn.particles.sort_every,
+            split: scn.particles.split.map(Splitter::new),
             energy_share: scn.particles.energy_share,
             heat_kinetic_deficit: scn.particles.heat_kinetic_deficit,
             open_boundaries: [
@@ -203,6 +214,9 @@ impl Simulation {
             Some(moved) => self.finish_push(moved)?,
             None => self.push_particles(dt)?,
         }
+        if self.split.is_some() {
+            self.timed(Phase::Sort, |s| s.split_particles())?;
+        }
         self.time += dt;
         self.step += 1;
         if self.sort_every > 0 && self.step.is_multiple_of(self.sort_every) {
@@ -251,6 +265,11 @@ impl Simulation {
     /// The floors the scenario asked for.
     pub fn floors(&self) -> Option<Floors> {
         self.floors
+    }
+
+    /// Particles split so far (each into four), when the scene splits.
+    pub fn particles_split(&self) -> Option<u64> {
+        self.split.as_ref().map(|s| s.splits)
     }
 
     /// How often the grid solver's limiters acted.

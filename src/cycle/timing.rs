@@ -21,7 +21,8 @@ pub struct PhaseTimes {
     /// particle pass, its share of that pass's wall time (as for `volume`)
     /// plus the removals after it.
     pub push: f64,
-    /// Reordering the particles by cell (`particles.sort_every`).
+    /// Reordering the particles by cell (`particles.sort_every`), and
+    /// splitting them (`particles.split`).
     pub sort: f64,
     /// What a run computes after each step outside the cycle: totals,
     /// minima, the problem's observation, the history row (filled by the

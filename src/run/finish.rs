@@ -278,6 +278,7 @@ fn summarise(
             floors_used: sim.floor_counts.total(),
             floors: sim.floor_counts,
             limiters_used: sim.limiter_uses(),
+            particles_split: sim.particles_split(),
             solver: sim.solver_counters(),
         },
         errors,

@@ -93,6 +93,10 @@ pub struct Health {
     pub floors: FloorCounts,
     /// Limiter uses (grid solver), counted like floors.
     pub limiters_used: u64,
+    /// Particles split (each into four) where cells held fewer than
+    /// `particles.split.min_per_cell` (scenes that split only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub particles_split: Option<u64>,
     /// The grid solver's own safeguards (`explicit_lagrangian`:
     /// `viscosity_dropped_cell_steps`, cells whose viscosity was dropped for
     /// a step because the flow turned from compression within it).
