@@ -19,11 +19,10 @@ pub use sort::SortWorkspace;
 pub struct Column(usize);
 
 /// How a plugin column's value is shared when a particle is split into
-/// children ([`Particles::split`]), so that what the column carries is
-/// conserved: a specific quantity (per unit mass) is copied, a field
-/// sampled at the particle continued linearly to each child's place. (The
-/// volume update's columns, which describe the particle's domain, are the
-/// update's to set: [`VolumeRuntime::split_child`](crate::plugins::volume::VolumeRuntime::split_child).)
+/// children ([`Particles::split`]) or two are merged ([`Particles::merge`]),
+/// so that what the column carries is conserved: a specific quantity (per
+/// unit mass) is copied to the children and averaged by mass in a merge, a
+/// field sampled at the particle continued linearly to each child's place.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Share {
     /// Copied to every child (a quantity per unit mass, or a property of
@@ -32,11 +31,17 @@ pub enum Share {
     Intensive,
     /// `value + g · δ` at a child displaced by `δ`, with `g` the two
     /// columns holding the value's gradient (which are copied): the
-    /// mass-weighted mean over the children is the parent's value.
+    /// mass-weighted mean over the children is the parent's value. Averaged
+    /// by mass in a merge, as the gradient is.
     Linear {
         /// The columns of `∂/∂x` and `∂/∂y`.
         gradient: [Column; 2],
     },
+    /// Copied to the children, left alone by a merge: the column's plugin
+    /// sets it itself (the volume update's columns, which describe the
+    /// particle's domain: [`VolumeRuntime::split_child`](crate::plugins::volume::VolumeRuntime::split_child)
+    /// and [`VolumeRuntime::merge_into`](crate::plugins::volume::VolumeRuntime::merge_into)).
+    Owned,
 }
 
 mod sealed {
@@ -132,6 +137,36 @@ impl Particles {
         }
     }
 
+    /// Merges particle `j` into particle `i` (which `j` then duplicates
+    /// until the caller removes it): the mass is summed, the position and
+    /// velocity are the mass-weighted means, and the kinetic energy the
+    /// mean velocity does not carry, `½ m_i m_j |u_i − u_j|² / (m_i + m_j)`,
+    /// joins the internal energy, so mass, momentum, the centre of mass and
+    /// the total energy are kept (angular momentum about the pair's centre
+    /// is not). Every plugin column but the [`Share::Owned`] ones becomes
+    /// its mass-weighted mean, so `Σ m c` is kept.
+    pub fn merge(&mut self, i: usize, j: usize) {
+        assert!(
+            i != j && i.max(j) < self.len(),
+            "merge: particles {i} and {j}"
+        );
+        let (mi, mj) = (self.m[i], self.m[j]);
+        let m = mi + mj;
+        let (wi, wj) = (mi / m, mj / m);
+        let mean = |c: &ColumnBuf| wi * c[i] + wj * c[j];
+        let (du, dv) = (self.u[i] - self.u[j], self.v[i] - self.v[j]);
+        let deficit = 0.5 * mi * mj * (du * du + dv * dv) / m;
+        let e = (mi * self.e[i] + mj * self.e[j] + deficit) / m;
+        let (x, y, u, v) = (mean(&self.x), mean(&self.y), mean(&self.u), mean(&self.v));
+        (self.x[i], self.y[i], self.u[i], self.v[i]) = (x, y, u, v);
+        (self.m[i], self.e[i]) = (m, e);
+        for (c, share) in self.extra.iter_mut().zip(&self.shares) {
+            if *share != Share::Owned {
+                c[i] = wi * c[i] + wj * c[j];
+            }
+        }
+    }
+
     /// Adds a plugin column filled with `value`, returning its handle.
     pub fn add_column(&mut self, name: &'static str, value: f64) -> Column {
         self.names.push(name);
@@ -187,7 +222,7 @@ impl Particles {
             place(&mut self.e, e);
             for (c, (share, &value)) in self.extra.iter_mut().zip(self.shares.iter().zip(&parent)) {
                 let value = match *share {
-                    Share::Intensive => value,
+                    Share::Intensive | Share::Owned => value,
                     Share::Linear { gradient: [gx, gy] } => {
                         value + parent[gx.0] * d[0] + parent[gy.0] * d[1]
                     }
@@ -476,6 +511,46 @@ mod tests {
         }
         // The other particle is untouched.
         assert_eq!((p.x[1], p.m[1], p.column(a)[1]), (0.1, 1.0, 2.0));
+    }
+
+    #[test]
+    fn a_merge_keeps_mass_momentum_energy_and_mass_weighted_columns() {
+        let mut p = Particles::default();
+        p.push(0.2, 0.4, 1.0, -1.0, 1.0, 2.0);
+        p.push(0.3, 0.1, -2.0, 3.0, 3.0, 0.5);
+        let tag = p.add_column("tag", 0.0);
+        let own = p.add_column("own", 0.0);
+        p.set_share(own, Share::Owned);
+        p.column_mut(tag).copy_from_slice(&[4.0, 8.0]);
+        p.column_mut(own).copy_from_slice(&[1.0, 5.0]);
+        let total = |p: &Particles, k: &[usize]| {
+            let s = |f: &dyn Fn(usize) -> f64| k.iter().map(|&k| f(k)).sum::<f64>();
+            [
+                s(&|k| p.m[k]),
+                s(&|k| p.m[k] * p.u[k]),
+                s(&|k| p.m[k] * p.v[k]),
+                s(&|k| p.m[k] * (0.5 * (p.u[k] * p.u[k] + p.v[k] * p.v[k]) + p.e[k])),
+                s(&|k| p.m[k] * p.x[k]),
+                s(&|k| p.m[k] * p.y[k]),
+                s(&|k| p.m[k] * p.column(tag)[k]),
+            ]
+        };
+        let before = total(&p, &[0, 1]);
+        p.merge(0, 1);
+        let after = total(&p, &[0]);
+        for (a, b) in before.iter().zip(after) {
+            assert!(
+                (a - b).abs() <= 1e-15 * a.abs().max(1.0),
+                "{before:?} {after:?}"
+            );
+        }
+        // The kinetic energy of the relative motion became heat.
+        assert!(p.e[0] > (1.0 * 2.0 + 3.0 * 0.5) / 4.0);
+        assert_eq!(
+            p.column(own)[0],
+            1.0,
+            "an owned column is its plugin's to set"
+        );
     }
 
     #[test]

@@ -137,6 +137,25 @@ pub struct ParticleSpec {
     /// Split particles where the flow opens a void (absent: never).
     #[serde(default)]
     pub split: Option<SplitSpec>,
+    /// Merge particles where the flow crowds them (absent: never).
+    #[serde(default)]
+    pub merge: Option<MergeSpec>,
+}
+
+/// `particles.merge`: after every push (and any splitting), each cell
+/// holding more than `max_per_cell` particles has its smallest particles
+/// merged in pairs (the smallest with the next, by volume, or by mass
+/// without a volume update) until it holds `max_per_cell`. Mass, momentum,
+/// energy (the kinetic energy the pair's mean velocity does not carry
+/// becomes heat), volume and the magnetic moments are conserved exactly
+/// (src/cycle/split.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MergeSpec {
+    /// The most particles a cell may hold (at least 2, and at least
+    /// `split.min_per_cell + 3` when splitting too, so that a cell a split
+    /// has just filled is not merged).
+    pub max_per_cell: usize,
 }
 
 /// `particles.split`: after every push, each occupied cell holding fewer
@@ -518,6 +537,17 @@ impl Scenario {
                     "particles.split.min_per_cell",
                     format!("is {n}: needs 2 to 256 (an occupied cell always holds at least 1)"),
                     "use e.g. 4, or remove \"split\"",
+                ));
+            }
+        }
+        if let Some(merge) = self.particles.merge {
+            let n = merge.max_per_cell;
+            let least = self.particles.split.map_or(2, |s| s.min_per_cell + 3);
+            if !(least..=4096).contains(&n) {
+                return Err(ScenarioError::invalid(
+                    "particles.merge.max_per_cell",
+                    format!("is {n}: needs {least} to 4096 (at least 2, and at least split.min_per_cell + 3 when splitting, or a split cell would be merged at once)"),
+                    format!("use e.g. {}, or remove \"merge\"", least.max(16)),
                 ));
             }
         }

@@ -799,36 +799,37 @@ fn affine_transfer_with_the_linear_kernel_is_rejected() {
 #[test]
 fn bad_splitting_settings_are_rejected() {
     let tmp = TempDir::new().unwrap();
-    check_and_run_fail(
-        &tmp,
-        &sod_path(),
-        &["--set", "particles.split={\"min_per_cell\":1}"],
-        &["particles.split.min_per_cell", "is 1", "needs 2 to 256"],
-        "particles.split with min_per_cell 1",
-    );
-    check_and_run_fail(
-        &tmp,
-        &sod_path(),
-        &["--set", "particles.split={\"min\":4}"],
-        &["unknown field `min`", "min_per_cell"],
-        "particles.split with a misspelt field",
-    );
-    check_and_run_fail(
-        &tmp,
-        &sod_path(),
-        &[
-            "--set",
-            "particles.split={\"min_per_cell\":4}",
-            "--set",
-            "volume=null",
-        ],
-        &[
-            "particles.split",
-            "needs a volume update",
-            "deformation_gradient",
-        ],
-        "particles.split without a volume update",
-    );
+    let four = "particles.split={\"min_per_cell\":4}";
+    let cases: [(&[&str], &[&str], &str); 4] = [
+        (
+            &["particles.split={\"min_per_cell\":1}"],
+            &["particles.split.min_per_cell", "is 1", "needs 2 to 256"],
+            "particles.split with min_per_cell 1",
+        ),
+        (
+            &["particles.split={\"min\":4}"],
+            &["unknown field `min`", "min_per_cell"],
+            "particles.split with a misspelt field",
+        ),
+        (
+            &[four, "volume=null"],
+            &[
+                "particles.split",
+                "needs a volume update",
+                "deformation_gradient",
+            ],
+            "particles.split without a volume update",
+        ),
+        (
+            &[four, "particles.merge={\"max_per_cell\":5}"],
+            &["particles.merge.max_per_cell", "is 5", "needs 7 to 4096"],
+            "particles.merge too close to the split's minimum",
+        ),
+    ];
+    for (sets, expect, what) in cases {
+        let args: Vec<&str> = sets.iter().flat_map(|s| ["--set", s]).collect();
+        check_and_run_fail(&tmp, &sod_path(), &args, expect, what);
+    }
 }
 
 #[test]

@@ -206,6 +206,7 @@ fn a_stopped_and_resumed_run_matches_an_uninterrupted_one_bit_for_bit() {
                 "time.t_end=0.03",
                 "output.every=0.01",
                 "particles.split={\"min_per_cell\":3}",
+                "particles.merge={\"max_per_cell\":6}",
             ],
             17,
             &[],

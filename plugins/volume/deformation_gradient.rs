@@ -16,7 +16,7 @@
 //! 2026-12-14).
 use crate::error::{ScenarioError, SimulationError};
 use crate::grid::Stagger;
-use crate::particles::{Column, Particles};
+use crate::particles::{Column, Particles, Share};
 use crate::plugin::BuildContext;
 use crate::plugins::volume::{VolumeContext, VolumePieces, VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
@@ -58,6 +58,9 @@ impl VolumeUpdate for DeformationGradient {
             particles.add_column("J_yy", 1.0),
         ];
         let det = particles.add_column("J_det", 1.0);
+        for c in [v0, vol, j[0], j[1], j[2], j[3], det] {
+            particles.set_share(c, Share::Owned);
+        }
         Ok(Some(Box::new(DeformationRuntime {
             columns: [j[0], j[1], j[2], j[3], det, vol, v0],
             aspect: ctx.grid.x.d / ctx.grid.y.d,
@@ -150,6 +153,20 @@ impl VolumeRuntime for DeformationRuntime {
         jyy[k] = s[1][0] * b + s[1][1] * d;
         jdet[k] *= det;
         vol[k] *= det;
+    }
+
+    /// `V` and `V⁰` sum, `det J = V/V⁰`, and `J` is the `V⁰`-weighted mean
+    /// of the two (the union's shape is not a parallelogram; this keeps its
+    /// orientation and stretch on average).
+    fn merge_into(&self, particles: &mut Particles, i: usize, j: usize) {
+        let (_, [jxx, jxy, jyx, jyy, jdet, vol, v0]) = particles.split_columns_mut(self.columns);
+        let (wi, wj) = (v0[i] / (v0[i] + v0[j]), v0[j] / (v0[i] + v0[j]));
+        for c in [jxx, jxy, jyx, jyy] {
+            c[i] = wi * c[i] + wj * c[j];
+        }
+        vol[i] += vol[j];
+        v0[i] += v0[j];
+        jdet[i] = vol[i] / v0[i];
     }
 
     fn wants_velocity_gradient(&self) -> Option<GradientVelocity> {

@@ -125,9 +125,16 @@ pub trait VolumeRuntime: Send + Sync + Debug {
     /// split, whose domain is its parent's mapped by `s` (row-major, `det s`
     /// the child's share of the parent's volume) about the child's centre:
     /// the children's volumes then sum to the parent's. The split copied
-    /// the parent's columns into the child before. The default does
+    /// the parent's columns into the child before (the update's columns
+    /// should be [`Share::Owned`](crate::particles::Share::Owned)). The default does
     /// nothing (for an update that keeps no volume of its own).
     fn split_child(&self, _particles: &mut Particles, _k: usize, _s: [[f64; 2]; 2]) {}
+    /// Makes particle `i`'s columns describe the union of its domain and
+    /// particle `j`'s, which is merged into it (and removed after): the
+    /// volumes sum. Called before the particles' own columns are merged
+    /// (so the masses are still the two particles'). The default does
+    /// nothing.
+    fn merge_into(&self, _particles: &mut Particles, _i: usize, _j: usize) {}
     /// Updates the particle volumes from the grid velocity gradient.
     fn update(
         &mut self,

@@ -7,7 +7,7 @@
 //! filters short waves differently).
 
 use crate::error::{ScenarioError, SimulationError};
-use crate::particles::{Column, Particles};
+use crate::particles::{Column, Particles, Share};
 use crate::plugin::BuildContext;
 use crate::plugins::volume::{VolumeContext, VolumeRuntime, VolumeUpdate};
 use crate::register_plugin;
@@ -35,6 +35,9 @@ impl VolumeUpdate for TraceOnly {
         particles.column_mut(v0).copy_from_slice(initial_volume);
         particles.column_mut(vol).copy_from_slice(initial_volume);
         let j = particles.add_column("J", 1.0);
+        for c in [v0, vol, j] {
+            particles.set_share(c, Share::Owned);
+        }
         Ok(Some(Box::new(TraceRuntime {
             aspect: ctx.grid.x.d / ctx.grid.y.d,
             v0,
@@ -87,6 +90,14 @@ impl VolumeRuntime for TraceRuntime {
         let det = s[0][0] * s[1][1] - s[0][1] * s[1][0];
         particles.column_mut(self.vol)[k] *= det;
         particles.column_mut(self.j)[k] *= det;
+    }
+
+    /// `V` and `V⁰` sum, and `j = V/V⁰`.
+    fn merge_into(&self, particles: &mut Particles, i: usize, j: usize) {
+        let (_, [vol, v0, jc]) = particles.split_columns_mut([self.vol, self.v0, self.j]);
+        vol[i] += vol[j];
+        v0[i] += v0[j];
+        jc[i] = vol[i] / v0[i];
     }
 
     fn update(

@@ -35,6 +35,7 @@ impl Simulation {
         sim.put_f64s("phases", &self.phases.to_array());
         if let Some(s) = &self.split {
             sim.put_u64("particles_split", s.splits);
+            sim.put_u64("particles_merged", s.merges);
         }
         if let Some(r) = &self.magnetic_record {
             sim.put_u64("magnetic_projections", r.projections);
@@ -133,6 +134,7 @@ impl Simulation {
         );
         if let Some(split) = self.split.as_mut() {
             split.splits = s.u64("particles_split").map_err(sim_err)?;
+            split.merges = s.u64("particles_merged").map_err(sim_err)?;
         }
         if let Some(r) = self.magnetic_record.as_mut() {
             let [max_now, l2_now, max_rel, l2_rel, energy_initial, energy] = s

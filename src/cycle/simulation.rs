@@ -50,7 +50,8 @@ pub struct Simulation {
     /// sort's work arrays are sized when the simulation is built, if this
     /// is not 0 then; set later, the first sort sizes them.
     pub sort_every: u64,
-    /// Particle splitting, when the scene asks for it (`particles.split`).
+    /// Particle splitting and merging, when the scene asks for either
+    /// (`particles.split`, `particles.merge`).
     pub(crate) split: Option<Splitter>,
     /// How a cell's pressure work is shared among its particles.
     pub energy_share: EnergyShare,
@@ -156,7 +157,7 @@ impl Simulation {
             affine,
             integration: scn.time.integration,
             sort_every: scn.particles.sort_every,
-            split: scn.particles.split.map(Splitter::new),
+            split: Splitter::new(scn.particles.split, scn.particles.merge),
             energy_share: scn.particles.energy_share,
             heat_kinetic_deficit: scn.particles.heat_kinetic_deficit,
             open_boundaries: [
@@ -269,7 +270,16 @@ impl Simulation {
 
     /// Particles split so far (each into four), when the scene splits.
     pub fn particles_split(&self) -> Option<u64> {
-        self.split.as_ref().map(|s| s.splits)
+        self.split
+            .as_ref()
+            .and_then(|s| s.min_per_cell.map(|_| s.splits))
+    }
+
+    /// Pairs of particles merged so far, when the scene merges.
+    pub fn particles_merged(&self) -> Option<u64> {
+        self.split
+            .as_ref()
+            .and_then(|s| s.max_per_cell.map(|_| s.merges))
     }
 
     /// How often the grid solver's limiters acted.

@@ -1,9 +1,9 @@
-//! Particle splitting (`particles.split`): after the push, every occupied
-//! cell holding fewer than `min_per_cell` particles has its largest
-//! particles split in four, so that an expanding flow keeps sampling its
-//! voids with several particles per cell instead of with lone ones. With a
-//! volume update only particles larger than a `1/min_per_cell` share of
-//! their cell split: a cell short of particles that are no larger than
+//! Particle splitting and merging. Splitting (`particles.split`): after
+//! the push, every occupied cell holding fewer than `min_per_cell`
+//! particles has its largest split in four, so that an expanding flow
+//! keeps sampling its voids with several particles per cell instead of
+//! with lone ones. Only particles larger than a `1/min_per_cell` share of
+//! their cell split (splitting needs a volume update): a cell short of particles that are no larger than
 //! that is not under-resolved, only crossed by a gap (docs/findings.md,
 //! section 4, has what splitting those does).
 //!
@@ -26,11 +26,18 @@
 //! cell of the parent (the offsets are scaled down where the domain is
 //! longer, as in a stretched shear layer) and inside the domain on sides
 //! that are not periodic.
+//!
+//! Merging (`particles.merge`): in the same pass, every cell holding more
+//! than `max_per_cell` particles has its smallest merged in pairs
+//! ([`Particles::merge`](crate::particles::Particles::merge): mass summed,
+//! mass-weighted position and velocity, the pair's relative kinetic energy
+//! turned to heat; the volume update's columns by
+//! [`VolumeRuntime::merge_into`](crate::plugins::volume::VolumeRuntime::merge_into)).
 
 use super::Simulation;
 use crate::error::SimulationError;
 use crate::grid::Grid;
-use crate::scenario::{SplitSpec, MAX_PARTICLES};
+use crate::scenario::{MergeSpec, SplitSpec, MAX_PARTICLES};
 use rayon::prelude::*;
 
 /// Particles per parallel chunk of the cell pass.
@@ -43,30 +50,44 @@ type Mat2 = [[f64; 2]; 2];
 /// (row-major) from its domain to each child's.
 type Quarters = ([[f64; 2]; 4], Mat2);
 
-/// The splitter's settings, work arrays and count.
+/// The splitter's settings, work arrays and counts (splitting and
+/// merging, either or both).
 #[derive(Debug, Clone)]
 pub(crate) struct Splitter {
-    /// The fewest particles an occupied cell may hold.
-    pub(crate) min_per_cell: usize,
+    /// The fewest particles an occupied cell may hold, when splitting.
+    pub(crate) min_per_cell: Option<u32>,
+    /// The most particles a cell may hold, when merging.
+    pub(crate) max_per_cell: Option<u32>,
     /// Particles split so far (each into four).
     pub(crate) splits: u64,
+    /// Pairs merged so far.
+    pub(crate) merges: u64,
     /// Particles per cell (row by row).
     count: Vec<u32>,
     /// The cell of each particle.
     cell: Vec<u32>,
-    /// The particles of deficient cells: (cell, size, particle).
+    /// The particles of deficient cells that may split, and those of
+    /// over-full cells: (cell, size, particle).
     candidates: Vec<(u32, f64, u32)>,
+    merging: Vec<(u32, f64, u32)>,
+    /// Which particles stay after the merges.
+    keep: Vec<bool>,
 }
 
 impl Splitter {
-    pub(crate) fn new(spec: SplitSpec) -> Self {
-        Self {
-            min_per_cell: spec.min_per_cell,
+    /// The splitter of a scene that splits or merges, else `None`.
+    pub(crate) fn new(split: Option<SplitSpec>, merge: Option<MergeSpec>) -> Option<Self> {
+        (split.is_some() || merge.is_some()).then(|| Self {
+            min_per_cell: split.map(|s| s.min_per_cell as u32),
+            max_per_cell: merge.map(|m| m.max_per_cell as u32),
             splits: 0,
+            merges: 0,
             count: Vec::new(),
             cell: Vec::new(),
             candidates: Vec::new(),
-        }
+            merging: Vec::new(),
+            keep: Vec::new(),
+        })
     }
 }
 
@@ -97,7 +118,10 @@ impl Simulation {
         let grid = &self.grid;
         let p = &self.particles;
         let n = p.len();
-        let min = sp.min_per_cell as u32;
+        let (min, max) = (
+            sp.min_per_cell.unwrap_or(0),
+            sp.max_per_cell.unwrap_or(u32::MAX),
+        );
         sp.count.clear();
         sp.count.resize(grid.x.n * grid.y.n, 0);
         sp.cell.resize(n, 0);
@@ -112,20 +136,22 @@ impl Simulation {
         for &c in &sp.cell {
             sp.count[c as usize] += 1;
         }
-        if !sp.count.iter().any(|&c| c > 0 && c < min) {
+        if !sp.count.iter().any(|&c| (c > 0 && c < min) || c > max) {
             return Ok(());
         }
-        // (The scene was refused at build without a volume update.)
-        let Some(vol) = self.volume.as_ref().map(|v| v.volume_column()) else {
-            return Ok(());
-        };
-        let size = p.column(vol);
+        // Sizes: volumes with a volume update (which splitting needs), else masses.
+        let volume = self.volume.as_ref().map(|v| v.volume_column());
+        let size = volume.map_or(&p.m[..], |c| p.column(c));
         // Only particles larger than their share of a full cell split.
-        let share = grid.cell_area() / f64::from(min);
+        let share = grid.cell_area() / f64::from(min.max(1));
         sp.candidates.clear();
+        sp.merging.clear();
         for (k, &c) in sp.cell.iter().enumerate() {
-            if sp.count[c as usize] < min && size[k] > share {
+            let held = sp.count[c as usize];
+            if held < min && volume.is_some() && size[k] > share {
                 sp.candidates.push((c, size[k], k as u32));
+            } else if held > max {
+                sp.merging.push((c, size[k], k as u32));
             }
         }
         // By cell, then largest first (ties in particle order).
@@ -172,7 +198,45 @@ impl Simulation {
             }
             sp.splits += 1;
         }
+        self.merge_pairs(sp, max);
         Ok(())
+    }
+
+    /// Merges, in each cell holding more than `max`, its smallest
+    /// particles in pairs (the smallest with the next) until it holds
+    /// `max`, from the candidates `sp.merging`; the merged-away particles
+    /// are removed. Particles appended by this pass's splits (past the
+    /// candidates' indices) stay.
+    fn merge_pairs(&mut self, sp: &mut Splitter, max: u32) {
+        if sp.merging.is_empty() {
+            return;
+        }
+        // By cell, then smallest first (ties in particle order).
+        sp.merging
+            .sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
+        sp.keep.clear();
+        sp.keep.resize(self.particles.len(), true);
+        let mut start = 0;
+        let mut merged = 0;
+        while start < sp.merging.len() {
+            let c = sp.merging[start].0;
+            let end = start + sp.merging[start..].partition_point(|e| e.0 == c);
+            let excess = (sp.count[c as usize] - max) as usize;
+            let pairs = excess.min((end - start) / 2);
+            for pair in sp.merging[start..start + 2 * pairs].chunks_exact(2) {
+                let (a, b) = (pair[0].2 as usize, pair[1].2 as usize);
+                let (i, j) = (a.min(b), a.max(b));
+                if let Some(v) = &self.volume {
+                    v.merge_into(&mut self.particles, i, j);
+                }
+                self.particles.merge(i, j);
+                sp.keep[j] = false;
+            }
+            merged += pairs;
+            start = end;
+        }
+        self.particles.retain(&sp.keep);
+        sp.merges += merged as u64;
     }
 
     /// The four children's offsets from particle `k`, the centres of the
@@ -317,11 +381,13 @@ mod tests {
         t
     }
 
-    fn assert_split_conserves(sets: &[&str]) {
+    /// [`totals`] before and after one pass of the splitter on Orszag–Tang
+    /// 16² with `sets`, its velocities given shear and rotation (so that
+    /// the angular momentum and the affine matrix are not trivial); and the
+    /// simulation after, with the particle count before.
+    fn one_pass(sets: &[&str]) -> (Vec<f64>, Vec<f64>, Simulation, usize) {
         let mut sim = orszag_tang(sets);
         let n = sim.particles.len();
-        // Velocities with shear and rotation, so the angular momentum and
-        // the affine matrix are not trivial.
         for k in 0..n {
             let (x, y) = (sim.particles.x[k], sim.particles.y[k]);
             sim.particles.u[k] += 0.3 * y - 0.1 * x;
@@ -329,6 +395,11 @@ mod tests {
         let before = totals(&sim);
         sim.split_particles().unwrap();
         let after = totals(&sim);
+        (before, after, sim, n)
+    }
+
+    fn assert_split_conserves(sets: &[&str]) {
+        let (before, after, sim, n) = one_pass(sets);
         assert_eq!(sim.particles.len(), 4 * n, "{sets:?}: every particle split");
         assert_eq!(sim.particles_split(), Some(n as u64));
         // Exact but for the order of summation: 4n terms summed in another
@@ -411,6 +482,52 @@ mod tests {
             .collect();
         let domains = children.iter().map(|&k| axes(&sim, k)).collect();
         (offsets, domains, parent)
+    }
+
+    #[test]
+    fn a_merge_conserves_mass_momentum_energy_volume_and_the_magnetic_carriers() {
+        for sets in [
+            &[
+                "magnetic.type=particle_vector_potential",
+                "particles.affine=true",
+            ][..],
+            &[
+                "magnetic={\"type\":\"projection_poisson\"}",
+                "volume.type=trace_only",
+            ][..],
+        ] {
+            let mut o = vec![
+                "particles.split=null",
+                "particles.merge={\"max_per_cell\":3}",
+            ];
+            o.extend(sets);
+            let (before, after, sim, n) = one_pass(&o);
+            // Four per cell, three at most: one pair merged in each cell.
+            let cells = (sim.grid.x.n * sim.grid.y.n) as u64;
+            assert_eq!(sim.particles.len() as u64, n as u64 - cells, "{sets:?}");
+            assert_eq!(sim.particles_merged(), Some(cells));
+            assert_eq!(sim.particles_split(), None);
+            // Every total but the angular momentum (index 6) is kept, to
+            // summation order: the energy with the pairs' relative kinetic
+            // energy turned to heat.
+            for (i, (a, b)) in before.iter().zip(&after).enumerate() {
+                if i == 6 {
+                    continue;
+                }
+                let scale = a.abs().max(before[0]);
+                assert!(
+                    (a - b).abs() <= 4e-12 * scale,
+                    "{sets:?}: total {i} {a:e} became {b:e}"
+                );
+            }
+            let p = &sim.particles;
+            let cols: std::collections::BTreeMap<_, _> = p.columns().collect();
+            let det = cols.get("J_det").or(cols.get("J")).unwrap();
+            for k in 0..p.len() {
+                let (v, v0) = (cols["volume"][k], cols["volume0"][k]);
+                assert!((v - v0 * det[k]).abs() <= 1e-14 * v, "V = V⁰ det J");
+            }
+        }
     }
 
     #[test]

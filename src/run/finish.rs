@@ -279,6 +279,7 @@ fn summarise(
             floors: sim.floor_counts,
             limiters_used: sim.limiter_uses(),
             particles_split: sim.particles_split(),
+            particles_merged: sim.particles_merged(),
             solver: sim.solver_counters(),
         },
         errors,

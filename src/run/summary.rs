@@ -97,6 +97,10 @@ pub struct Health {
     /// `particles.split.min_per_cell` (scenes that split only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub particles_split: Option<u64>,
+    /// Pairs of particles merged where cells held more than
+    /// `particles.merge.max_per_cell` (scenes that merge only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub particles_merged: Option<u64>,
     /// The grid solver's own safeguards (`explicit_lagrangian`:
     /// `viscosity_dropped_cell_steps`, cells whose viscosity was dropped for
     /// a step because the flow turned from compression within it).
