@@ -145,10 +145,11 @@ pub struct ParticleSpec {
 /// `particles.merge`: after every push (and any splitting), each cell
 /// holding more than `max_per_cell` particles has its smallest particles
 /// merged in pairs (the smallest with the next, by volume, or by mass
-/// without a volume update) until it holds `max_per_cell`. Mass, momentum,
-/// energy (the kinetic energy the pair's mean velocity does not carry
-/// becomes heat), volume and the magnetic moments are conserved exactly
-/// (src/cycle/split.rs).
+/// without a volume update), down to `max_per_cell` or to half its count,
+/// whichever is more (the next pass goes on). Mass, momentum, the
+/// particles' energy (the kinetic energy the pair's mean velocity does not
+/// carry becomes heat), volume and the magnetic moments are conserved
+/// exactly (src/cycle/split.rs).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MergeSpec {

@@ -28,7 +28,8 @@
 //! that are not periodic.
 //!
 //! Merging (`particles.merge`): in the same pass, every cell holding more
-//! than `max_per_cell` particles has its smallest merged in pairs
+//! than `max_per_cell` particles has its smallest merged in pairs, down to
+//! `max_per_cell` or to half its count, whichever is more
 //! ([`Particles::merge`](crate::particles::Particles::merge): mass summed,
 //! mass-weighted position and velocity, the pair's relative kinetic energy
 //! turned to heat; the volume update's columns by
@@ -203,8 +204,8 @@ impl Simulation {
     }
 
     /// Merges, in each cell holding more than `max`, its smallest
-    /// particles in pairs (the smallest with the next) until it holds
-    /// `max`, from the candidates `sp.merging`; the merged-away particles
+    /// particles in pairs (the smallest with the next), down to `max` or to
+    /// half its count, whichever is more, from the candidates `sp.merging`; the merged-away particles
     /// are removed. Particles appended by this pass's splits (past the
     /// candidates' indices) stay.
     fn merge_pairs(&mut self, sp: &mut Splitter, max: u32) {
@@ -391,6 +392,16 @@ mod tests {
         for k in 0..n {
             let (x, y) = (sim.particles.x[k], sim.particles.y[k]);
             sim.particles.u[k] += 0.3 * y - 0.1 * x;
+        }
+        // Volumes of 0.6 to 1.4 times the lattice's, `V = V⁰ det J` kept,
+        // so that sizes differ and a merge must set `det J` anew.
+        let p = &mut sim.particles;
+        let det = p.find_column("J_det").or(p.find_column("J")).unwrap();
+        let vol = p.find_column("volume").unwrap();
+        for k in 0..n {
+            let f = 0.6 + 0.8 * (k as f64 * 0.618_033_988_749_895).fract();
+            p.column_mut(det)[k] *= f;
+            p.column_mut(vol)[k] *= f;
         }
         let before = totals(&sim);
         sim.split_particles().unwrap();
