@@ -37,12 +37,7 @@
 
 use super::Simulation;
 use crate::error::SimulationError;
-use crate::grid::Grid;
 use crate::scenario::{MergeSpec, SplitSpec, MAX_PARTICLES};
-use rayon::prelude::*;
-
-/// Particles per parallel chunk of the cell pass.
-const CHUNK: usize = 8192;
 
 /// A row-major 2×2 matrix (or a pair of half-axes, `[a, b]`).
 type Mat2 = [[f64; 2]; 2];
@@ -92,12 +87,6 @@ impl Splitter {
     }
 }
 
-/// The cell (row by row) that holds a position inside the domain.
-fn cell_of(grid: &Grid, x: f64, y: f64) -> usize {
-    let c = |v: f64, lo: f64, d: f64, n: usize| (((v - lo) / d).max(0.0) as usize).min(n - 1);
-    c(y, grid.y.lo, grid.y.d, grid.y.n) * grid.x.n + c(x, grid.x.lo, grid.x.d, grid.x.n)
-}
-
 impl Simulation {
     /// Splits the largest particles of every occupied cell that holds
     /// fewer than `min_per_cell` (see the module documentation). Each
@@ -125,15 +114,7 @@ impl Simulation {
         );
         sp.count.clear();
         sp.count.resize(grid.x.n * grid.y.n, 0);
-        sp.cell.resize(n, 0);
-        sp.cell
-            .par_chunks_mut(CHUNK)
-            .zip(p.x.par_chunks(CHUNK).zip(p.y.par_chunks(CHUNK)))
-            .for_each(|(c, (x, y))| {
-                for (c, (&x, &y)) in c.iter_mut().zip(x.iter().zip(y)) {
-                    *c = cell_of(grid, x, y) as u32;
-                }
-            });
+        crate::particles::sort::cells_of(grid, (&p.x, &p.y), &mut sp.cell);
         for &c in &sp.cell {
             sp.count[c as usize] += 1;
         }
@@ -159,18 +140,10 @@ impl Simulation {
         sp.candidates
             .sort_unstable_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)).then(a.2.cmp(&b.2)));
         let mut chosen = Vec::new();
-        let mut start = 0;
-        while start < sp.candidates.len() {
-            let c = sp.candidates[start].0;
-            let end = start + sp.candidates[start..].partition_point(|e| e.0 == c);
-            let short = min - sp.count[c as usize];
-            let take = (short as usize).div_ceil(3).min(end - start);
-            chosen.extend(
-                sp.candidates[start..start + take]
-                    .iter()
-                    .map(|e| e.2 as usize),
-            );
-            start = end;
+        for group in sp.candidates.chunk_by(|a, b| a.0 == b.0) {
+            let short = min - sp.count[group[0].0 as usize];
+            let take = (short as usize).div_ceil(3).min(group.len());
+            chosen.extend(group[..take].iter().map(|e| e.2 as usize));
         }
         if n + 3 * chosen.len() > MAX_PARTICLES {
             return Err(self.fail(
@@ -205,9 +178,9 @@ impl Simulation {
 
     /// Merges, in each cell holding more than `max`, its smallest
     /// particles in pairs (the smallest with the next), down to `max` or to
-    /// half its count, whichever is more, from the candidates `sp.merging`; the merged-away particles
-    /// are removed. Particles appended by this pass's splits (past the
-    /// candidates' indices) stay.
+    /// half its count, whichever is more, from the candidates
+    /// `sp.merging`; the merged-away particles are removed. Particles
+    /// appended by this pass's splits (past the candidates' indices) stay.
     fn merge_pairs(&mut self, sp: &mut Splitter, max: u32) {
         if sp.merging.is_empty() {
             return;
@@ -217,14 +190,11 @@ impl Simulation {
             .sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
         sp.keep.clear();
         sp.keep.resize(self.particles.len(), true);
-        let mut start = 0;
         let mut merged = 0;
-        while start < sp.merging.len() {
-            let c = sp.merging[start].0;
-            let end = start + sp.merging[start..].partition_point(|e| e.0 == c);
-            let excess = (sp.count[c as usize] - max) as usize;
-            let pairs = excess.min((end - start) / 2);
-            for pair in sp.merging[start..start + 2 * pairs].chunks_exact(2) {
+        for group in sp.merging.chunk_by(|a, b| a.0 == b.0) {
+            let excess = (sp.count[group[0].0 as usize] - max) as usize;
+            let pairs = excess.min(group.len() / 2);
+            for pair in group[..2 * pairs].chunks_exact(2) {
                 let (a, b) = (pair[0].2 as usize, pair[1].2 as usize);
                 let (i, j) = (a.min(b), a.max(b));
                 if let Some(v) = &self.volume {
@@ -234,7 +204,6 @@ impl Simulation {
                 sp.keep[j] = false;
             }
             merged += pairs;
-            start = end;
         }
         self.particles.retain(&sp.keep);
         sp.merges += merged as u64;

@@ -59,6 +59,16 @@ fn order_by_cell(
     offsets: &mut Vec<usize>,
     order: &mut Vec<u32>,
 ) {
+    cells_of(g, (x, y), cell);
+    offsets.clear();
+    offsets.resize(g.x.n * g.y.n + 1, 0);
+    order.resize(x.len(), 0);
+    counting_sort(cell, offsets, order, rayon::current_num_threads());
+}
+
+/// Fills `cell` with the cell (row by row) that holds each particle, in
+/// parallel: what the sort orders by, and what the splitting counts.
+pub(crate) fn cells_of(g: &Grid, (x, y): (&[f64], &[f64]), cell: &mut Vec<u32>) {
     let (nx, ny) = (g.x.n, g.y.n);
     // (Scenarios stay far below; these guard a grid or particles set by
     // hand, and the conversion in `cell_of`.)
@@ -85,10 +95,6 @@ fn order_by_cell(
         .for_each(|(c, (&x, &y))| {
             *c = (cell_of(y, g.y.lo, g.y.d, ny) * nx + cell_of(x, g.x.lo, g.x.d, nx)) as u32;
         });
-    offsets.clear();
-    offsets.resize(nx * ny + 1, 0);
-    order.resize(x.len(), 0);
-    counting_sort(cell, offsets, order, rayon::current_num_threads());
 }
 
 /// The most parts [`counting_sort`] splits the cells into.
